@@ -1,0 +1,129 @@
+"""Array <-> bytes encoders for sample members. Clips are stored as one "tall" image per modality:
+T frames stacked vertically ([T*H, W, C]), so a clip is one PNG decode, not T of them.
+
+Every decoder checks what it gets and raises ValueError with what was expected; callers add the
+shard and sample names.
+"""
+
+from __future__ import annotations
+
+import io
+
+import cv2
+import numpy as np
+
+DEPTH_METRIC_STEP_M = 1e-4   # 0.1 mm quantisation step: error <= 0.05 mm
+Q_MAX = 65535                # uint16; q = 0 marks an invalid pixel
+
+
+def encode_png(frames: np.ndarray, level: int = 1) -> bytes:
+    """[T,H,W] or [T,H,W,C] uint8/uint16 frames -> one tall PNG. Channel order is kept as given
+    (RGB stays RGB in the file: OpenCV's BGR default is undone here)."""
+    T, H, W = frames.shape[:3]
+    img = frames.reshape(T * H, W, *frames.shape[3:])
+    if img.ndim == 3 and img.shape[2] == 3:
+        img = img[..., ::-1]
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(img), [cv2.IMWRITE_PNG_COMPRESSION, level])
+    if not ok:
+        raise ValueError(f"PNG encoding failed for frames of shape {frames.shape}")
+    return buf.tobytes()
+
+
+def decode_png(data: bytes, num_frames: int, channels: int, dtype) -> np.ndarray:
+    """Tall PNG -> [T,H,W] (channels 1) or [T,H,W,C]; checks dtype, channels and divisibility."""
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise ValueError("not a decodable PNG")
+    got_c = 1 if img.ndim == 2 else img.shape[2]
+    if img.dtype != dtype or got_c != channels or img.shape[0] % num_frames:
+        raise ValueError(f"PNG is {img.shape} {img.dtype}, expected {num_frames} stacked frames "
+                         f"with {channels} channel(s) of {np.dtype(dtype)}")
+    if channels == 3:
+        img = img[..., ::-1]
+    H = img.shape[0] // num_frames
+    return img.reshape(num_frames, H, *img.shape[1:])
+
+
+def encode_npy(arr: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, np.ascontiguousarray(arr), allow_pickle=False)
+    return buf.getvalue()
+
+
+def decode_npy(data: bytes) -> np.ndarray:
+    return np.load(io.BytesIO(data), allow_pickle=False)  # never unpickle: shards may be untrusted
+
+
+def depth_quantisation(depth: np.ndarray, valid: np.ndarray, kind: str) -> tuple[float, float] | None:
+    """(offset, step) for a 16-bit PNG of this depth clip, or None if it does not fit 16 bits
+    at the documented accuracy (then the clip is stored as float32 .npy)."""
+    if not valid.any():
+        return 0.0, DEPTH_METRIC_STEP_M
+    lo, hi = float(depth[valid].min()), float(depth[valid].max())
+    if kind == "metric":
+        step = DEPTH_METRIC_STEP_M
+        offset = np.floor(lo / step) * step
+        return (offset, step) if (hi - offset) / step + 1 <= Q_MAX - 0.5 else None
+    # Affine-invariant kinds: span the clip's own range (error <= half a step = 7.6e-6 of the range).
+    step = (hi - lo) / (Q_MAX - 1) if hi > lo else 1.0
+    return lo, step
+
+
+def encode_depth_png(depth: np.ndarray, valid: np.ndarray, offset: float, step: float) -> bytes:
+    q = np.where(valid, np.rint((depth.astype(np.float64) - offset) / step) + 1, 0)
+    return encode_png(np.clip(q, 0, Q_MAX).astype(np.uint16))
+
+
+def decode_depth_png(data: bytes, num_frames: int, offset: float, step: float):
+    """-> (depth float32 [T,H,W] with 0 where invalid, valid bool [T,H,W])."""
+    q = decode_png(data, num_frames, 1, np.uint16)
+    valid = q > 0
+    depth = np.where(valid, offset + (q.astype(np.float64) - 1) * step, 0.0).astype(np.float32)
+    return depth, valid
+
+
+def encode_normal_png(normal: np.ndarray) -> bytes:
+    """Unit normals [T,H,W,3] in [-1,1] -> 16-bit RGB PNG, q = round((n+1)/2*65535); a zero
+    (invalid) normal becomes q = 32768 and decodes to a vector of length < 1e-4."""
+    q = np.rint((np.clip(normal, -1, 1).astype(np.float64) + 1) * 0.5 * Q_MAX)
+    return encode_png(q.astype(np.uint16))
+
+
+def decode_normal_png(data: bytes, num_frames: int) -> np.ndarray:
+    q = decode_png(data, num_frames, 3, np.uint16)
+    return (q.astype(np.float32) * (2.0 / Q_MAX) - 1.0).astype(np.float32)
+
+
+def encode_h264(rgb: np.ndarray, fps: float, crf: int = 18) -> bytes:
+    """[T,H,W,3] uint8 -> H.264 MP4 (PyAV/libx264). threads=1 keeps the bytes deterministic."""
+    import av  # optional extra "video"; imported here so the parent process never touches PyAV
+
+    T, H, W, _ = rgb.shape
+    if H % 2 or W % 2:
+        raise ValueError(f"h264 needs even width and height, got {W}x{H}")
+    buf = io.BytesIO()
+    with av.open(buf, mode="w", format="mp4") as container:
+        stream = container.add_stream("libx264", rate=_fps_fraction(fps))
+        stream.width, stream.height, stream.pix_fmt = W, H, "yuv420p"
+        stream.thread_count = 1
+        stream.options = {"crf": str(crf), "preset": "medium", "threads": "1"}
+        for frame in rgb:
+            container.mux(stream.encode(av.VideoFrame.from_ndarray(frame, format="rgb24")))
+        container.mux(stream.encode(None))
+    return buf.getvalue()
+
+
+def decode_h264(data: bytes, num_frames: int) -> np.ndarray:
+    import av
+
+    with av.open(io.BytesIO(data), mode="r") as container:
+        frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
+    if len(frames) != num_frames:
+        raise ValueError(f"video has {len(frames)} frames, expected {num_frames}")
+    return np.stack(frames)
+
+
+def _fps_fraction(fps: float):
+    from fractions import Fraction
+
+    return Fraction(fps).limit_denominator(1001)

@@ -1,0 +1,210 @@
+"""The sample format (docs/format.md is the reference): one WebDataset sample = one clip of one camera.
+
+Members of a sample with key KEY (a tar member is KEY.<member>):
+  meta.json     metadata (always); names the other members under "members"
+  rgb.png|rgb.mp4   uint8 RGB, tall PNG or H.264
+  depth.png|depth.npy   16-bit quantised (offset/step in meta) or float32
+  normal.png    16-bit, camera-frame unit normals
+  seg.png       16-bit instance ids, labels in meta
+  valid.png     8-bit mask (only when it differs from depth validity)
+  flow.npy      float32 [T,H,W,2] forward flow
+Readers ignore members they do not know (forward compatible) and refuse a newer major version.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass
+from typing import Any, Iterable
+
+import numpy as np
+
+from . import codecs
+from .episode import CameraClip, Episode
+from .errors import FormatError
+
+FORMAT_VERSION = "1.0"
+FORMAT_MAJOR = 1
+KEY_RE = re.compile(r"^[A-Za-z0-9_\-]+$")
+MODALITIES = ("rgb", "depth", "normal", "segmentation", "valid", "flow")
+ACTION_CONVENTION = ("[x, y, z, rx, ry, rz, gripper]: target end-effector position (m, world frame) "
+                     "and orientation (axis-angle, rad) for the next step; gripper 1 = closed")
+
+
+@dataclass(frozen=True)
+class Encoding:
+    rgb: str = "png"            # "png" | "h264"
+    depth: str = "png16"        # "png16" (falls back to "npy" when a clip does not fit) | "npy"
+    normal: str = "png16"       # "png16" | "npy"
+    png_level: int = 1          # zlib level for PNG members
+    h264_crf: int = 18
+
+
+def sample_key(episode_id: str, camera: str) -> str:
+    key = f"{episode_id}_{camera}"
+    if not KEY_RE.match(key):
+        raise ValueError(f"sample key {key!r} must use only letters, digits, '_' and '-'")
+    return key
+
+
+def encode_clip(ep: Episode, cam: CameraClip, split: str, enc: Encoding,
+                provenance: dict[str, Any]) -> dict[str, bytes]:
+    """Encode one camera of an episode as WebDataset members (a dict with __key__)."""
+    key = sample_key(ep.episode_id, cam.name)
+    T, H, W = cam.rgb.shape[:3]
+    meta: dict[str, Any] = {
+        "format_version": FORMAT_VERSION, "key": key, "episode_id": ep.episode_id,
+        "camera": cam.name, "source": ep.source, "split": split, "fps": ep.fps, "num_frames": T,
+        "height": H, "width": W, "instruction": ep.instruction, "embodiment": ep.embodiment,
+        "prompt": f"{ep.instruction} {ep.embodiment}".strip(),
+        "K": cam.K.tolist(), "T_world_cam": cam.T_world_cam.tolist(),
+        "keyframes": list(ep.keyframes), "members": {}, "extra": ep.extra,
+    }
+    members: dict[str, bytes] = {}
+    _add_rgb(members, meta, cam, ep.fps, enc)
+    if cam.depth is not None:
+        _add_depth(members, meta, cam, enc)
+    if cam.normal is not None:
+        _add_normal(members, meta, cam, enc)
+    if cam.segmentation is not None:
+        members["seg.png"] = codecs.encode_png(cam.segmentation.astype(np.uint16), enc.png_level)
+        meta["members"]["segmentation"] = "seg.png"
+        meta["segmentation"] = {"labels": {str(k): v for k, v in cam.segmentation_labels.items()}}
+    if cam.valid is not None and (cam.depth is None or not np.array_equal(cam.valid, cam.depth > 0)):
+        members["valid.png"] = codecs.encode_png(cam.valid.astype(np.uint8) * 255, enc.png_level)
+        meta["members"]["valid"] = "valid.png"
+    if cam.flow is not None:
+        members["flow.npy"] = codecs.encode_npy(cam.flow.astype(np.float32))
+        meta["members"]["flow"] = "flow.npy"
+        meta["flow"] = {"unit": "px", "direction": "forward t->t+1, last frame zero"}
+    _add_robot(meta, ep)
+    meta["provenance"] = {**provenance, "episode_seed": ep.seed,
+                          "estimators": {k: v for k, v in sorted(cam.provenance.items())}}
+    members["meta.json"] = json.dumps(meta, sort_keys=True, separators=(",", ":")).encode()
+    return {"__key__": key, **members}
+
+
+def _add_rgb(members, meta, cam, fps, enc: Encoding) -> None:
+    if enc.rgb == "h264":
+        members["rgb.mp4"] = codecs.encode_h264(cam.rgb, fps, enc.h264_crf)
+        meta["members"]["rgb"] = "rgb.mp4"
+    else:
+        members["rgb.png"] = codecs.encode_png(cam.rgb, enc.png_level)
+        meta["members"]["rgb"] = "rgb.png"
+
+
+def _add_depth(members, meta, cam: CameraClip, enc: Encoding) -> None:
+    valid = (cam.valid if cam.valid is not None else cam.depth > 0) & np.isfinite(cam.depth)
+    quant = codecs.depth_quantisation(cam.depth, valid, cam.depth_kind) if enc.depth == "png16" else None
+    info = {"kind": cam.depth_kind, "unit": "m" if cam.depth_kind == "metric" else "1"}
+    if quant is None:
+        members["depth.npy"] = codecs.encode_npy(np.where(valid, cam.depth, 0).astype(np.float32))
+        meta["members"]["depth"] = "depth.npy"
+        info["encoding"] = "npy"
+    else:
+        members["depth.png"] = codecs.encode_depth_png(cam.depth, valid, *quant)
+        meta["members"]["depth"] = "depth.png"
+        info.update(encoding="png16", offset=quant[0], step=quant[1])
+    meta["depth"] = info
+
+
+def _add_normal(members, meta, cam: CameraClip, enc: Encoding) -> None:
+    if enc.normal == "npy":
+        members["normal.npy"] = codecs.encode_npy(cam.normal.astype(np.float32))
+        meta["members"]["normal"] = "normal.npy"
+    else:
+        members["normal.png"] = codecs.encode_normal_png(cam.normal)
+        meta["members"]["normal"] = "normal.png"
+    meta["normal"] = {"frame": "camera_opencv", "facing": "camera", "encoding": enc.normal}
+
+
+def _add_robot(meta, ep: Episode) -> None:
+    if ep.state is not None:
+        meta["state"] = ep.state.tolist()
+        meta["state_names"] = list(ep.state_names)
+    if ep.action is not None:
+        meta["action"] = ep.action.tolist()
+        meta["action_convention"] = ACTION_CONVENTION
+    if ep.ee_pose is not None:
+        meta["ee_pose"] = ep.ee_pose.tolist()
+
+
+# ----------------------------------------------------------------------------------------------
+# Reading
+
+
+def parse_meta(data: bytes, where: str) -> dict[str, Any]:
+    try:
+        meta = json.loads(data)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise FormatError(f"{where}: meta.json is not valid JSON ({exc})") from exc
+    version = str(meta.get("format_version", ""))
+    try:
+        major = int(version.split(".")[0])
+    except ValueError:
+        raise FormatError(f"{where}: meta.json has no valid format_version (got {version!r})")
+    if major > FORMAT_MAJOR:
+        raise FormatError(f"{where}: sample format {version} is newer than this reader "
+                          f"(supports {FORMAT_MAJOR}.x); upgrade tesseract-dataengine")
+    for field in ("episode_id", "camera", "num_frames", "K", "T_world_cam", "members"):
+        if field not in meta:
+            raise FormatError(f"{where}: meta.json lacks required field {field!r}")
+    return meta
+
+
+def decode_sample(members: dict[str, bytes], where: str,
+                  modalities: Iterable[str] | None = None) -> dict[str, Any]:
+    """Decode a sample's members into numpy arrays (channel-last) plus its metadata.
+
+    Only the asked-for modalities are decoded (all stored ones when None). Raises FormatError naming
+    `where` (shard and key) and the member on anything malformed.
+    """
+    if "meta.json" not in members:
+        raise FormatError(f"{where}: sample has no meta.json")
+    meta = parse_meta(members["meta.json"], where)
+    T = int(meta["num_frames"])
+    stored = meta["members"]
+    wanted = set(stored) if modalities is None else set(modalities)
+    out: dict[str, Any] = {"meta": meta}
+    for modality in MODALITIES:
+        if modality not in wanted or modality not in stored:
+            continue
+        name = stored[modality]
+        if name not in members:
+            raise FormatError(f"{where}: meta.json names member {name!r} but the sample lacks it")
+        try:
+            _decode_member(out, modality, members[name], name, meta, T)
+        except (ValueError, KeyError, TypeError) as exc:
+            raise FormatError(f"{where}: member {name!r}: {exc}") from exc
+    return out
+
+
+def _decode_member(out, modality, data, name, meta, T) -> None:
+    if modality == "rgb":
+        out["rgb"] = codecs.decode_h264(data, T) if name.endswith(".mp4") else \
+            codecs.decode_png(data, T, 3, np.uint8)
+    elif modality == "depth":
+        info = meta["depth"]
+        if name.endswith(".npy"):
+            out["depth"] = _checked_npy(data, T, 3, np.float32)
+        else:
+            out["depth"], out["depth_valid"] = codecs.decode_depth_png(
+                data, T, float(info["offset"]), float(info["step"]))
+    elif modality == "normal":
+        out["normal"] = _checked_npy(data, T, 4, np.float32) if name.endswith(".npy") else \
+            codecs.decode_normal_png(data, T)
+    elif modality == "segmentation":
+        out["segmentation"] = codecs.decode_png(data, T, 1, np.uint16).astype(np.int32)
+    elif modality == "valid":
+        out["valid"] = codecs.decode_png(data, T, 1, np.uint8) > 0
+    elif modality == "flow":
+        out["flow"] = _checked_npy(data, T, 4, np.float32)
+
+
+def _checked_npy(data, T, ndim, dtype):
+    arr = codecs.decode_npy(data)
+    if arr.ndim != ndim or arr.shape[0] != T or arr.dtype != dtype:
+        raise ValueError(f"array is {arr.shape} {arr.dtype}, expected {ndim}-d {np.dtype(dtype)} "
+                         f"with {T} frames")
+    return arr

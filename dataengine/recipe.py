@@ -1,0 +1,196 @@
+"""Recipes: YAML files loaded into typed, validated configs before any work starts.
+
+A bad recipe raises RecipeError naming the file, the key path (e.g. `sources[0].params.frames`) and
+what was expected. Source and annotator parameters are validated by the plug-in's own `Params`
+model, so the whole recipe is checked before the first sample.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from .errors import InputError, RecipeError
+from .format import Encoding
+
+NAME_PATTERN = r"^[a-z0-9][a-z0-9_]*$"
+_SIZE_RE = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*([kmgt]?i?b?)\s*$", re.I)
+_UNITS = {"": 1, "b": 1, "k": 1e3, "kb": 1e3, "kib": 2**10, "m": 1e6, "mb": 1e6, "mib": 2**20,
+          "g": 1e9, "gb": 1e9, "gib": 2**30, "t": 1e12, "tb": 1e12, "tib": 2**40}
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class SourceConfig(_Strict):
+    name: str = Field(pattern=NAME_PATTERN, description="unique name; prefixes episode ids")
+    type: str = Field(description="registered source type, e.g. procedural, pybullet, video")
+    episodes: int | None = Field(None, ge=1, description="episodes to build (None: all the source has)")
+    params: dict[str, Any] = Field(default_factory=dict)
+
+
+class AnnotatorConfig(_Strict):
+    type: str
+    params: dict[str, Any] = Field(default_factory=dict)
+    sources: list[str] | None = Field(None, description="source names to annotate (default: all)")
+
+
+class ShardConfig(_Strict):
+    max_samples: int = Field(64, ge=1, description="samples per shard at most")
+    max_bytes: int = Field(256 * 10**6, ge=1024, description="bytes per shard at most (e.g. '256MB')")
+    episodes_per_task: int = Field(4, ge=1, description="episodes in one unit of scheduling")
+
+    @field_validator("max_bytes", mode="before")
+    @classmethod
+    def _parse_size(cls, v):
+        if isinstance(v, str):
+            m = _SIZE_RE.match(v)
+            if not m or m.group(2).lower() not in _UNITS:
+                raise ValueError(f"expected a size like 64MB or 1GiB, got {v!r}")
+            return int(float(m.group(1)) * _UNITS[m.group(2).lower()])
+        return v
+
+
+class EncodingConfig(_Strict):
+    rgb: Literal["png", "h264"] = "png"
+    depth: Literal["png16", "npy"] = "png16"
+    normal: Literal["png16", "npy"] = "png16"
+    png_level: int = Field(1, ge=0, le=9)
+    h264_crf: int = Field(18, ge=0, le=51)
+
+    def to_encoding(self) -> Encoding:
+        return Encoding(**self.model_dump())
+
+
+class ExecutorConfig(_Strict):
+    type: Literal["local", "ray"] = "local"
+    workers: int = Field(2, ge=0, description="worker processes (0: run in the calling process)")
+    address: str | None = None
+
+
+class Recipe(_Strict):
+    name: str = Field(pattern=NAME_PATTERN)
+    seed: int = Field(0, ge=0)
+    sources: list[SourceConfig] = Field(min_length=1)
+    annotators: list[AnnotatorConfig] = Field(default_factory=list)
+    splits: dict[str, float] = Field(default_factory=lambda: {"train": 1.0})
+    shards: ShardConfig = Field(default_factory=ShardConfig)
+    encoding: EncodingConfig = Field(default_factory=EncodingConfig)
+    executor: ExecutorConfig = Field(default_factory=ExecutorConfig)
+    on_error: Literal["stop", "skip"] = "stop"
+    max_failures: int | None = Field(None, ge=0, description="stop once this many units failed")
+
+    @field_validator("splits")
+    @classmethod
+    def _check_splits(cls, v: dict[str, float]):
+        if not v:
+            raise ValueError("at least one split is needed")
+        for name, frac in v.items():
+            if not re.match(NAME_PATTERN, name):
+                raise ValueError(f"split name {name!r} must match {NAME_PATTERN}")
+            if not 0 < frac <= 1:
+                raise ValueError(f"split {name!r} fraction {frac} must be in (0, 1]")
+        if abs(sum(v.values()) - 1) > 1e-6:
+            raise ValueError(f"split fractions must sum to 1, got {sum(v.values())}")
+        return v
+
+    @model_validator(mode="after")
+    def _check_names(self):
+        names = [s.name for s in self.sources]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"source names must be unique; repeated: {dup}")
+        for i, a in enumerate(self.annotators):
+            unknown = sorted(set(a.sources or []) - set(names))
+            if unknown:
+                raise ValueError(f"annotators[{i}].sources names unknown sources {unknown}")
+        return self
+
+    def content_hash(self) -> str:
+        """Hash of everything that decides the samples (not the executor: any executor, same bytes)."""
+        data = self.model_dump(mode="json", exclude={"executor"})
+        text = json.dumps(data, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
+
+
+def _format_loc(loc) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out or "<top level>"
+
+
+def _raise_validation(path: str, exc: ValidationError, prefix: tuple = ()) -> None:
+    lines = []
+    for err in exc.errors():
+        loc = _format_loc(prefix + tuple(p for p in err["loc"] if p != "function-after"))
+        got = err.get("input")
+        got_text = "" if err["type"] == "missing" or isinstance(got, dict) else f" (got {got!r})"
+        lines.append(f"{path}: {loc}: {err['msg']}{got_text}")
+    raise RecipeError("\n".join(lines))
+
+
+def parse_recipe(data: Any, path: str = "<recipe>") -> Recipe:
+    """Validate a recipe dict (already parsed YAML), including every plug-in's parameters."""
+    if not isinstance(data, dict):
+        raise RecipeError(f"{path}: <top level>: expected a mapping, got {type(data).__name__}")
+    try:
+        recipe = Recipe.model_validate(data)
+    except ValidationError as exc:
+        _raise_validation(path, exc)
+    return _validate_plugins(recipe, path)
+
+
+def _validate_plugins(recipe: Recipe, path: str) -> Recipe:
+    from .plugins import load_class
+
+    sources = []
+    for i, src in enumerate(recipe.sources):
+        cls = _load(load_class, "source", src.type, path, f"sources[{i}].type")
+        try:
+            params = cls.Params.model_validate(src.params)
+        except ValidationError as exc:
+            _raise_validation(path, exc, ("sources", i, "params"))
+        sources.append(src.model_copy(update={"params": params.model_dump(mode="json")}))
+    annotators = []
+    for i, ann in enumerate(recipe.annotators):
+        cls = _load(load_class, "annotator", ann.type, path, f"annotators[{i}].type")
+        try:
+            params = cls.Params.model_validate(ann.params)
+        except ValidationError as exc:
+            _raise_validation(path, exc, ("annotators", i, "params"))
+        annotators.append(ann.model_copy(update={"params": params.model_dump(mode="json")}))
+    return recipe.model_copy(update={"sources": sources, "annotators": annotators})
+
+
+def _load(load_class, kind, type_name, path, loc):
+    try:
+        return load_class(kind, type_name)
+    except InputError as exc:
+        raise RecipeError(f"{path}: {loc}: {exc}") from exc
+
+
+def load_recipe(path: str | Path, overrides: dict[str, Any] | None = None) -> Recipe:
+    """Read and validate a recipe YAML file; `overrides` are applied as top-level keys first."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise RecipeError(f"{path}: cannot read recipe ({exc.strerror})") from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise RecipeError(f"{path}: not valid YAML: {exc}") from exc
+    if overrides and isinstance(data, dict):
+        data = {**data, **overrides}
+    return parse_recipe(data, str(path))
