@@ -1,0 +1,146 @@
+"""`dataengine build`: plan tasks, skip finished ones, run the rest on an executor, write the manifest.
+
+Resume protocol (crash safety): a task counts as finished only when its completion record exists
+and every shard it lists is on disk with the listed size. Anything else a task left behind
+(temporary files, shards without a record) is deleted before the task is redone, so a build killed
+at any moment and rerun ends with exactly the samples of a clean build.
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from .errors import InputError
+from .executors import make_executor
+from .manifest import MANIFEST, build_manifest, write_manifest
+from .pipeline import PROGRESS_DIR, SHARD_DIR, TaskResult, load_record
+from .plan import Task, plan_tasks
+from .recipe import Recipe, load_recipe
+from .shards import atomic_write_bytes
+from .sources import make_source
+
+RECIPE_FILE = "recipe.yaml"
+
+
+@dataclass
+class BuildSummary:
+    root: Path
+    samples: int
+    shards: int
+    bytes: int
+    episodes: int
+    failed_episodes: int
+    failed_attempts: int
+    tasks_run: int
+    tasks_skipped: int
+    seconds: float
+
+    def text(self) -> str:
+        return (f"built {self.root}: {self.samples} samples in {self.shards} shards, "
+                f"{self.bytes / 1e6:.1f} MB, {self.episodes} episodes, {self.failed_episodes} failed "
+                f"episodes, {self.failed_attempts} rejected attempts; {self.tasks_run} tasks run, "
+                f"{self.tasks_skipped} already done; {self.seconds:.1f} s")
+
+
+def episode_counts(recipe: Recipe) -> dict[str, int]:
+    counts = {}
+    for i, src in enumerate(recipe.sources):
+        source = make_source(src.type, src.name, src.params)
+        available = getattr(source, "num_episodes", lambda: None)()
+        if src.episodes is None and available is None:
+            raise InputError(f"recipe {recipe.name}: sources[{i}].episodes: required for source "
+                             f"type {src.type!r}")
+        if src.episodes is not None and available is not None and src.episodes > available:
+            raise InputError(f"recipe {recipe.name}: sources[{i}].episodes: {src.episodes} asked, "
+                             f"but the source has only {available}")
+        counts[src.name] = src.episodes if src.episodes is not None else available
+    return counts
+
+
+def prepare_output(recipe: Recipe, root: Path, overwrite: bool) -> None:
+    """Create the output folder or check that it holds an unfinished build of the same recipe."""
+    stored = root / RECIPE_FILE
+    if overwrite and root.exists():
+        shutil.rmtree(root)
+    if stored.exists():
+        from .recipe import parse_recipe
+        import yaml
+
+        old = parse_recipe(yaml.safe_load(stored.read_text()), str(stored))
+        if old.content_hash() != recipe.content_hash():
+            raise InputError(f"{root}: holds a build of a different recipe (hash {old.content_hash()}, "
+                             f"this one {recipe.content_hash()}); use another --out or --overwrite")
+    elif root.exists() and any(root.iterdir()):
+        raise InputError(f"{root}: exists and is not a dataengine build folder; choose another --out")
+    (root / SHARD_DIR).mkdir(parents=True, exist_ok=True)
+    (root / PROGRESS_DIR).mkdir(exist_ok=True)
+    atomic_write_bytes(stored, recipe.to_yaml().encode())
+
+
+def finished_results(root: Path, tasks: list[Task]) -> dict[str, TaskResult]:
+    """Records of finished tasks; everything unfinished tasks left behind is removed."""
+    done = {}
+    for task in tasks:
+        rec = load_record(root, task.task_id)
+        if rec is not None and all((root / s["path"]).is_file() and
+                                   (root / s["path"]).stat().st_size == s["bytes"] for s in rec.shards):
+            done[task.task_id] = rec
+    for leftover in (root / SHARD_DIR).iterdir():
+        task_id = leftover.name.lstrip(".").rsplit("-", 1)[0]
+        if leftover.name.startswith(".") or task_id not in done:
+            leftover.unlink()
+    for leftover in (root / PROGRESS_DIR).iterdir():
+        if leftover.name.startswith("."):
+            leftover.unlink()
+    return done
+
+
+def build(recipe: Recipe, out: str | Path | None = None, overwrite: bool = False,
+          progress: bool = True) -> BuildSummary:
+    """Build (or resume building) `recipe` into `out` (default ./data/<recipe name>)."""
+    t0 = time.time()
+    root = Path(out if out is not None else Path("data") / recipe.name).resolve()
+    counts = episode_counts(recipe)
+    tasks = plan_tasks(recipe, counts)
+    prepare_output(recipe, root, overwrite)
+    (root / MANIFEST).unlink(missing_ok=True)  # a manifest means "complete"; this build is not, yet
+    results = finished_results(root, tasks)
+    pending = [t for t in tasks if t.task_id not in results]
+    skipped = len(results)
+    total_units = sum(len(t.units) for t in tasks)
+    bar = tqdm(total=total_units, initial=sum(len(t.units) for t in tasks if t.task_id in results),
+               unit="ep", desc=f"build {recipe.name}", disable=not progress, file=sys.stderr,
+               dynamic_ncols=True)
+    by_id = {t.task_id: t for t in tasks}
+    with bar:
+        for result in make_executor(recipe.executor).run(recipe, pending, str(root)):
+            results[result.task_id] = result
+            bar.update(len(by_id[result.task_id].units))
+            bar.set_postfix(failed=sum(len(r.failures) for r in results.values()))
+            _check_failure_budget(recipe, results)
+    manifest = build_manifest(recipe, results.values(), time.time() - t0)
+    write_manifest(root, manifest)
+    tot = manifest["totals"]
+    return BuildSummary(root, tot["samples"], tot["shards"], tot["bytes"], tot["episodes"],
+                        tot["failed_episodes"], tot["failed_attempts"], len(pending), skipped,
+                        time.time() - t0)
+
+
+def _check_failure_budget(recipe: Recipe, results: dict) -> None:
+    from .errors import BuildError
+
+    failed = sum(len(r.failures) for r in results.values())
+    if recipe.max_failures is not None and failed > recipe.max_failures:
+        raise BuildError(f"{failed} episodes failed, more than max_failures={recipe.max_failures}; "
+                         f"first: {next(f for r in results.values() for f in r.failures)['error']}")
+
+
+def build_recipe(path: str | Path, out=None, overwrite=False, progress=True, **overrides) -> BuildSummary:
+    """Load a recipe file and build it (the Python API behind `dataengine build`)."""
+    return build(load_recipe(path, overrides or None), out, overwrite, progress)

@@ -1,0 +1,210 @@
+"""The build pipeline: a plain list of small steps, each with one job.
+
+    ReadEpisodes -> Annotate* -> CheckEpisodes -> EncodeSamples -> WriteShards
+
+Each step is `run(items, ctx) -> iterator` over the previous step's output; `ctx` (TaskContext)
+carries the task, the output root and the stats/failures every step reports into. EpisodeStep, the
+role base class of the per-episode steps, owns the error policy: under "skip" a failing episode is
+recorded as a failure (with its error) and dropped before any of its samples reach a shard; under
+"stop" the error propagates and the task fails without writing a completion record.
+Steps never know which executor runs them; `run_task` is all an executor calls.
+"""
+
+from __future__ import annotations
+
+import json
+import traceback
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Iterator
+
+from . import __version__
+from .annotators import make_annotator
+from .episode import Episode
+from .errors import BuildError, DataEngineError, InputError
+from .format import Encoding, encode_clip
+from .plan import Task, Unit
+from .recipe import Recipe
+from .shards import ShardWriter, atomic_write_bytes
+from .sources import make_source
+from .stats import depth_stats, merge_depth
+
+SHARD_DIR = "shards"
+PROGRESS_DIR = "_progress"
+
+
+@dataclass
+class TaskContext:
+    task: Task
+    root: Path
+    on_error: str                                 # "stop" | "skip"
+    failures: list[dict] = field(default_factory=list)
+    counters: dict[str, int] = field(default_factory=dict)
+    depth: dict[str, dict] = field(default_factory=dict)   # depth kind -> mergeable stats
+
+    def count(self, name: str, n: int = 1) -> None:
+        self.counters[name] = self.counters.get(name, 0) + n
+
+
+class EpisodeStep:
+    """Role base class for steps that transform episodes one at a time under the error policy."""
+
+    name = "step"
+
+    def process(self, item: Any, ctx: TaskContext) -> Any:
+        raise NotImplementedError
+
+    def run(self, items: Iterable, ctx: TaskContext) -> Iterator:
+        for item in items:
+            try:
+                out = self.process(item, ctx)
+            except Exception as exc:  # noqa: BLE001 - the policy decides; nothing is swallowed silently
+                self._fail(item, exc, ctx)
+                continue
+            if out is not None:
+                yield out
+
+    def _fail(self, item, exc: Exception, ctx: TaskContext) -> None:
+        unit = item if isinstance(item, Unit) else None
+        ident = f"{unit.source}-{unit.index:06d}" if unit else getattr(item, "episode_id", "?")
+        message = f"{self.name}: episode {ident}: {type(exc).__name__}: {exc}"
+        if ctx.on_error == "stop":
+            cls = InputError if isinstance(exc, InputError) else BuildError
+            raise cls(f"task {ctx.task.task_id}, {message}") from exc
+        ctx.failures.append({"episode": ident, "step": self.name, "error": message,
+                             "traceback": traceback.format_exc(limit=3)})
+        ctx.count("failed_episodes")
+
+
+class ReadEpisodes(EpisodeStep):
+    name = "read"
+
+    def __init__(self, recipe: Recipe):
+        self.sources = {s.name: (s.type, s.params) for s in recipe.sources}
+        self._open: dict[str, Any] = {}
+
+    def process(self, unit: Unit, ctx: TaskContext) -> Episode:
+        if unit.source not in self._open:
+            type_name, params = self.sources[unit.source]
+            self._open[unit.source] = make_source(type_name, unit.source, params)
+        ep = self._open[unit.source].episode(unit.index, unit.seed)
+        ctx.count("failed_attempts", ep.failed_attempts)
+        return ep
+
+
+class Annotate(EpisodeStep):
+    def __init__(self, type_name: str, params: dict, sources: list[str] | None):
+        self.name = f"annotate:{type_name}"
+        self.type_name, self.params, self.sources = type_name, params, sources
+        self._annotator = None
+
+    def process(self, ep: Episode, ctx: TaskContext) -> Episode:
+        if self.sources is not None and ep.source not in self.sources:
+            return ep
+        if self._annotator is None:
+            self._annotator = make_annotator(self.type_name, self.params)
+        return self._annotator.annotate(ep)
+
+
+class CheckEpisodes(EpisodeStep):
+    name = "check"
+
+    def process(self, ep: Episode, ctx: TaskContext) -> Episode:
+        ep.check()
+        return ep
+
+
+class EncodeSamples(EpisodeStep):
+    """Episode -> its list of samples (one per camera), all encoded before any is passed on."""
+
+    name = "encode"
+
+    def __init__(self, encoding: Encoding, provenance: dict):
+        self.encoding, self.provenance = encoding, provenance
+
+    def process(self, ep: Episode, ctx: TaskContext) -> list[dict]:
+        prov = {**self.provenance, "source": self.provenance["sources"][ep.source]}
+        prov.pop("sources")
+        samples = [encode_clip(ep, cam, ctx.task.split, self.encoding, prov) for cam in ep.cameras]
+        for cam in ep.cameras:
+            if cam.depth is not None:
+                valid = cam.valid if cam.valid is not None else cam.depth > 0
+                s = depth_stats(cam.depth, valid, cam.depth_kind)
+                ctx.depth[cam.depth_kind] = merge_depth(ctx.depth.get(cam.depth_kind), s)
+            for m in ("rgb", "depth", "normal", "flow", "segmentation", "valid"):
+                if getattr(cam, m) is not None:
+                    ctx.count(f"modality:{m}")
+        ctx.count("episodes")
+        ctx.count("frames", ep.num_frames * len(ep.cameras))
+        return samples
+
+
+class WriteShards:
+    name = "write"
+
+    def __init__(self, max_samples: int, max_bytes: int):
+        self.max_samples, self.max_bytes = max_samples, max_bytes
+
+    def run(self, batches: Iterable[list[dict]], ctx: TaskContext) -> Iterator:
+        writer = ShardWriter(ctx.root, SHARD_DIR, ctx.task.task_id, self.max_samples, self.max_bytes)
+        try:
+            for samples in batches:
+                for sample in samples:
+                    closed = writer.write(sample)
+                    if closed:
+                        yield closed
+            closed = writer.close_current()
+            if closed:
+                yield closed
+        except BaseException:
+            writer.abort()
+            raise
+
+
+def build_steps(recipe: Recipe) -> list:
+    provenance = {"recipe": recipe.name, "recipe_hash": recipe.content_hash(), "seed": recipe.seed,
+                  "dataengine_version": __version__,
+                  "sources": {s.name: {"type": s.type, "name": s.name, "params": s.params}
+                              for s in recipe.sources}}
+    annotate = [Annotate(a.type, a.params, a.sources) for a in recipe.annotators]
+    return [ReadEpisodes(recipe), *annotate, CheckEpisodes(),
+            EncodeSamples(recipe.encoding.to_encoding(), provenance),
+            WriteShards(recipe.shards.max_samples, recipe.shards.max_bytes)]
+
+
+@dataclass
+class TaskResult:
+    task_id: str
+    shards: list[dict]
+    failures: list[dict]
+    counters: dict[str, int]
+    depth: dict[str, dict]
+
+
+def record_path(root: Path, task_id: str) -> Path:
+    return Path(root) / PROGRESS_DIR / f"{task_id}.json"
+
+
+def run_task(recipe: Recipe, task: Task, root: str | Path) -> TaskResult:
+    """Run the pipeline over one task and leave its completion record. Pure in (recipe, task)."""
+    ctx = TaskContext(task, Path(root), recipe.on_error)
+    items: Iterable = iter(task.units)
+    for step in build_steps(recipe):
+        items = step.run(items, ctx)
+    shards = [asdict(rec) for rec in items]
+    result = TaskResult(task.task_id, shards, ctx.failures, ctx.counters, ctx.depth)
+    # The record is written last: it is what makes the task's shards count as finished.
+    atomic_write_bytes(record_path(root, task.task_id),
+                       json.dumps(asdict(result), sort_keys=True).encode())
+    return result
+
+
+def load_record(root: Path, task_id: str) -> TaskResult | None:
+    try:
+        data = json.loads(record_path(root, task_id).read_text())
+        return TaskResult(**data)
+    except (OSError, ValueError, TypeError):
+        return None
+
+
+__all__ = ["run_task", "build_steps", "TaskResult", "load_record", "DataEngineError"]

@@ -1,0 +1,182 @@
+"""Writing and reading tar shards safely.
+
+Writing: a shard is written under a temporary name (".<name>.tmp", never ending in .tar), hashed
+while written, fsynced, then renamed; the directory is fsynced so the rename survives a crash.
+Reading: streaming (works on pipes and HTTP), regular files only, member sizes bounded, nothing is
+ever unpickled; every error names the shard.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tarfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Iterator
+
+import webdataset as wds
+
+from .errors import ShardError
+
+MAX_MEMBER_BYTES = 1 << 30   # a single member larger than this is refused (untrusted input)
+TAR_BLOCK = 512
+
+
+def fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write data to path via a temporary name + fsync + rename (readers see old or new, never half)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    fsync_dir(path.parent)
+
+
+class _HashingFile:
+    """File wrapper counting bytes and computing sha256 of everything written."""
+
+    def __init__(self, f: IO[bytes]):
+        self.f, self.sha, self.size = f, hashlib.sha256(), 0
+
+    def write(self, data) -> int:
+        self.sha.update(data)
+        self.size += len(data)
+        return self.f.write(data)
+
+    def tell(self) -> int:
+        return self.size
+
+
+@dataclass
+class ShardRecord:
+    path: str                 # relative to the dataset root
+    samples: int
+    bytes: int
+    sha256: str
+    keys: list[str] = field(default_factory=list)
+
+
+def sample_tar_size(sample: dict) -> int:
+    """Bytes a sample takes in a ustar stream (headers + padded data)."""
+    total = 0
+    for k, v in sample.items():
+        if k.startswith("__"):
+            continue
+        total += TAR_BLOCK + (len(v) + TAR_BLOCK - 1) // TAR_BLOCK * TAR_BLOCK
+    return total
+
+
+class ShardWriter:
+    """Writes samples into `<root>/<prefix>-<part:03d>.tar` shards, rolling over on count/size.
+
+    Deterministic bytes: members sorted by name, mtime 0, fixed user/group/mode.
+    """
+
+    def __init__(self, root: Path, rel_dir: str, prefix: str, max_samples: int, max_bytes: int):
+        self.root, self.rel_dir, self.prefix = Path(root), rel_dir, prefix
+        self.max_samples, self.max_bytes = max_samples, max_bytes
+        self.records: list[ShardRecord] = []
+        self._open = None
+
+    def write(self, sample: dict) -> ShardRecord | None:
+        """Add one sample; returns the record of a shard it closed to make room, if any."""
+        size = sample_tar_size(sample)
+        closed = None
+        if self._open and (len(self._open["keys"]) >= self.max_samples or
+                           self._open["payload"] + size > self.max_bytes):
+            closed = self.close_current()
+        if not self._open:
+            self._start()
+        self._open["writer"].write(sample)
+        self._open["keys"].append(sample["__key__"])
+        self._open["payload"] += size
+        return closed
+
+    def _start(self) -> None:
+        name = f"{self.prefix}-{len(self.records):03d}.tar"
+        final = self.root / self.rel_dir / name
+        tmp = final.with_name(f".{name}.tmp")
+        f = open(tmp, "wb")
+        hf = _HashingFile(f)
+        writer = wds.TarWriter(hf, user="", group="", mode=0o444, mtime=0, encoder=False)
+        self._open = {"name": name, "final": final, "tmp": tmp, "f": f, "hf": hf, "writer": writer,
+                      "keys": [], "payload": 0}
+
+    def close_current(self) -> ShardRecord | None:
+        o, self._open = self._open, None
+        if o is None:
+            return None
+        o["writer"].close()
+        o["f"].flush()
+        os.fsync(o["f"].fileno())
+        o["f"].close()
+        os.replace(o["tmp"], o["final"])
+        fsync_dir(o["final"].parent)
+        rec = ShardRecord(f"{self.rel_dir}/{o['name']}", len(o["keys"]), o["hf"].size,
+                          o["hf"].sha.hexdigest(), o["keys"])
+        self.records.append(rec)
+        return rec
+
+    def abort(self) -> None:
+        """Drop the shard in progress (its temporary file) after a failure."""
+        o, self._open = self._open, None
+        if o is not None:
+            o["f"].close()
+            o["tmp"].unlink(missing_ok=True)
+
+
+def open_stream(url: str):
+    """A binary stream for a local path, file://, http(s):// or pipe: URL (webdataset's gopen)."""
+    try:
+        return wds.gopen(url, "rb")
+    except Exception as exc:  # gopen raises plain Exceptions for unknown schemes and failing pipes
+        raise ShardError(f"{url}: cannot open shard ({exc})") from exc
+
+
+def iter_tar_samples(url: str, stream=None) -> Iterator[tuple[str, dict[str, bytes]]]:
+    """(key, {member suffix: bytes}) for each sample of a tar shard, in stored order.
+
+    A sample's members must be contiguous (as every writer of this format produces). Raises
+    ShardError naming the shard (and member) on truncation, corruption or unsafe members.
+    """
+    stream = open_stream(url) if stream is None else stream
+    key, members = None, {}
+    try:
+        with tarfile.open(fileobj=stream, mode="r|") as tar:
+            for info in tar:
+                if not info.isreg():
+                    continue  # directories and links carry no sample data; never follow links
+                if info.size > MAX_MEMBER_BYTES:
+                    raise ShardError(f"{url}: member {info.name!r} is {info.size} bytes, more than "
+                                     f"the {MAX_MEMBER_BYTES}-byte limit")
+                base = info.name.rsplit("/", 1)[-1]
+                k, dot, suffix = base.partition(".")
+                if not dot or not k:
+                    continue  # not a sample member (e.g. a README inside the tar)
+                k = info.name[: len(info.name) - len(base)] + k
+                if k != key:
+                    if key is not None:
+                        yield key, members
+                    key, members = k, {}
+                if suffix in members:
+                    raise ShardError(f"{url}: sample {k!r} has member {suffix!r} twice")
+                members[suffix] = tar.extractfile(info).read()
+    except (tarfile.TarError, EOFError, OSError, ValueError) as exc:
+        raise ShardError(f"{url}: corrupt or truncated shard after sample {key!r} ({exc})") from exc
+    finally:
+        close = getattr(stream, "close", None)
+        if close:
+            close()
+    if key is not None:
+        yield key, members
