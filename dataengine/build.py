@@ -8,9 +8,11 @@ at any moment and rerun ends with exactly the samples of a clean build.
 
 from __future__ import annotations
 
+import fcntl
 import shutil
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -101,14 +103,32 @@ def finished_results(root: Path, tasks: list[Task]) -> dict[str, TaskResult]:
     return done
 
 
+@contextmanager
+def build_lock(root: Path):
+    """One build per output folder at a time (an advisory lock the OS drops if we are killed)."""
+    root.parent.mkdir(parents=True, exist_ok=True)
+    lock_path = root.parent / f".{root.name}.lock"
+    with open(lock_path, "w") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise InputError(f"{root}: another build is running on this folder") from None
+        yield
+
+
 def build(recipe: Recipe, out: str | Path | None = None, overwrite: bool = False,
           progress: bool = True) -> BuildSummary:
     """Build (or resume building) `recipe` into `out` (default ./data/<recipe name>)."""
-    t0 = time.time()
     root = Path(out if out is not None else Path("data") / recipe.name).resolve()
-    counts = episode_counts(recipe)
+    counts = episode_counts(recipe)  # before anything is written: a bad source fails here
     tasks = plan_tasks(recipe, counts)
-    prepare_output(recipe, root, overwrite)
+    with build_lock(root):
+        prepare_output(recipe, root, overwrite)
+        return _run(recipe, root, tasks, progress)
+
+
+def _run(recipe: Recipe, root: Path, tasks: list[Task], progress: bool) -> BuildSummary:
+    t0 = time.time()
     (root / MANIFEST).unlink(missing_ok=True)  # a manifest means "complete"; this build is not, yet
     results = finished_results(root, tasks)
     pending = [t for t in tasks if t.task_id not in results]

@@ -37,7 +37,8 @@ def package_versions() -> dict[str, str]:
 
 def build_manifest(recipe, results: Iterable, seconds: float) -> dict[str, Any]:
     results = sorted(results, key=lambda r: r.task_id)
-    shards = [s for r in results for s in r.shards]
+    # Each shard entry names its split (the task id's prefix) so loaders can select splits.
+    shards = [{**s, "split": r.task_id.rsplit("-", 1)[0]} for r in results for s in r.shards]
     counters: dict[str, int] = {}
     depth: dict[str, dict] = {}
     for r in results:

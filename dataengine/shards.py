@@ -31,10 +31,16 @@ def fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
+def temp_name(final: Path) -> Path:
+    """Hidden temporary name for `final`, unique per process: a worker orphaned by a killed build
+    and the rerun that redoes its task never write the same temporary file."""
+    return final.with_name(f".{final.name}.{os.getpid()}.tmp")
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write data to path via a temporary name + fsync + rename (readers see old or new, never half)."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
+    tmp = temp_name(path)
     with open(tmp, "wb") as f:
         f.write(data)
         f.flush()
@@ -106,7 +112,7 @@ class ShardWriter:
     def _start(self) -> None:
         name = f"{self.prefix}-{len(self.records):03d}.tar"
         final = self.root / self.rel_dir / name
-        tmp = final.with_name(f".{name}.tmp")
+        tmp = temp_name(final)
         f = open(tmp, "wb")
         hf = _HashingFile(f)
         writer = wds.TarWriter(hf, user="", group="", mode=0o444, mtime=0, encoder=False)

@@ -1,0 +1,253 @@
+"""Streaming loader: `open_dataset(source, ...)` -> a torch IterableDataset of clip dicts.
+
+Stages, in this fixed order, per worker:
+  1. shard list   (folder / manifest / URLs / brace pattern; split filter; per-epoch shard shuffle)
+  2. partition    (this rank's and worker's share: exact-once, balanced within one sample)
+  3. read         (stream tar members; bounded sizes; no unpickling)
+  4. decode       (only the asked-for modalities)
+  5. frames       (whole clip, N evenly spaced, keyframes, or a strided window)
+  6. resize/crop  (intrinsics adjusted)
+  7. shuffle      (buffer, deterministic per (seed, epoch, rank, worker))
+  8. to tensors   (channel-first)
+Every stage reports errors through one policy: on_error="raise" (default) raises naming the shard
+and sample; on_error="skip" skips the sample or the rest of the shard, warns and counts it.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator, Sequence
+
+import numpy as np
+import torch
+from torch.utils.data import IterableDataset, get_worker_info
+
+from .errors import FormatError, InputError, ShardError
+from .format import MODALITIES, decode_sample
+from .frames import apply_resize_crop, select_frames
+from .manifest import MANIFEST, read_manifest
+from .seeds import derive_seed
+from .shards import iter_tar_samples
+
+log = logging.getLogger(__name__)
+DEFAULT_MODALITIES = ("rgb", "depth", "normal")
+
+
+@dataclass(frozen=True)
+class ShardRef:
+    url: str
+    samples: int | None = None   # known from a manifest; None for bare URLs
+    split: str | None = None
+
+
+def resolve_shards(source, split: str | Sequence[str] | None = None) -> list[ShardRef]:
+    """Shard list from a dataset folder, a manifest.json, a .tar path/URL, a brace pattern or a list."""
+    if isinstance(source, (list, tuple)):
+        refs = [r for s in source for r in resolve_shards(s)]
+    else:
+        text = str(source)
+        is_url = "://" in text or text.startswith("pipe:")
+        if not is_url and (Path(text).is_dir() or text.endswith(".json")):
+            root, manifest = read_manifest(text)
+            refs = [ShardRef(str(root / s["path"]), s["samples"], s.get("split")) for s in manifest["shards"]]
+        elif "{" in text:
+            import braceexpand
+
+            refs = [ShardRef(u) for u in braceexpand.braceexpand(text)]
+        elif is_url or text.endswith(".tar"):
+            if not is_url and not Path(text).is_file():
+                raise InputError(f"{text}: no such shard file")
+            refs = [ShardRef(text)]
+        else:
+            raise InputError(f"{text}: not a dataset folder (no {MANIFEST}), manifest, .tar or URL")
+    if split is not None:
+        wanted = {split} if isinstance(split, str) else set(split)
+        if any(r.split is None for r in refs):
+            raise InputError("split= needs a dataset folder or manifest (bare shard URLs carry no split)")
+        refs = [r for r in refs if r.split in wanted]
+    return refs
+
+
+def partition(refs: list[ShardRef], part: int, parts: int) -> list[tuple[ShardRef, int, int | None]]:
+    """This part's (shard, first sample, stop sample) slices; exact-once over all parts.
+
+    With known counts: the epoch's samples, in shard order, are cut into `parts` contiguous ranges
+    of equal size (+-1), so no worker starves even when shards are fewer than workers. Without
+    counts: whole shards round-robin if there are enough, else every part reads every shard and keeps
+    every parts-th sample (stop=None and first=-1 marks that mode).
+    """
+    if refs and all(r.samples is not None for r in refs):
+        total = sum(r.samples for r in refs)
+        lo, hi = total * part // parts, total * (part + 1) // parts
+        out, start = [], 0
+        for r in refs:
+            a, b = max(lo, start), min(hi, start + r.samples)
+            if a < b:
+                out.append((r, a - start, b - start))
+            start += r.samples
+        return out
+    if len(refs) >= parts:
+        return [(r, 0, None) for i, r in enumerate(refs) if i % parts == part]
+    return [(r, -1, None) for r in refs]
+
+
+@dataclass
+class ClipDataset(IterableDataset):
+    """Iterable of clip dicts. Use `set_epoch(e)` between epochs for a new deterministic shuffle."""
+
+    shards: list[ShardRef]
+    modalities: tuple[str, ...] | None = DEFAULT_MODALITIES
+    num_frames: int | None = None
+    clip_len: int | None = None
+    frame_stride: int = 1
+    clip_start: str = "first"
+    keyframes_only: bool = False
+    resize: tuple[int, int] | None = None
+    crop: tuple[int, int] | None = None
+    shuffle: bool = False
+    shuffle_buffer: int = 32
+    seed: int = 0
+    rank: int | None = None
+    world_size: int | None = None
+    on_error: str = "raise"
+    with_meta: bool = False
+    epoch: int = 0
+    errors: list[str] = field(default_factory=list)
+
+    def __post_init__(self):
+        super().__init__()
+        if self.on_error not in ("raise", "skip"):
+            raise ValueError(f"on_error must be 'raise' or 'skip', got {self.on_error!r}")
+        if self.modalities is not None:
+            unknown = set(self.modalities) - set(MODALITIES)
+            if unknown:
+                raise ValueError(f"unknown modalities {sorted(unknown)}; known: {MODALITIES}")
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def _rank_world(self) -> tuple[int, int]:
+        if self.rank is not None:
+            return self.rank, self.world_size or 1
+        if torch.distributed.is_available() and torch.distributed.is_initialized():
+            return torch.distributed.get_rank(), torch.distributed.get_world_size()
+        return 0, 1
+
+    def _part(self) -> tuple[int, int]:
+        rank, world = self._rank_world()
+        info = get_worker_info()
+        workers, wid = (info.num_workers, info.id) if info else (1, 0)
+        return rank * workers + wid, world * workers
+
+    def __len__(self) -> int:
+        """Samples this rank yields per epoch (needs counts from a manifest)."""
+        if any(r.samples is None for r in self.shards):
+            raise TypeError("length unknown: shard URLs without a manifest")
+        total = sum(r.samples for r in self.shards)
+        rank, world = self._rank_world()
+        return total * (rank + 1) // world - total * rank // world
+
+    def epoch_shards(self) -> list[ShardRef]:
+        refs = list(self.shards)
+        if self.shuffle:
+            rng = np.random.default_rng(derive_seed(self.seed, "shards", self.epoch))
+            refs = [refs[i] for i in rng.permutation(len(refs))]
+        return refs
+
+    def __iter__(self) -> Iterator[dict[str, Any]]:
+        part, parts = self._part()
+        items = self._read(partition(self.epoch_shards(), part, parts), part, parts)
+        items = (x for x in (self._decode(url, key, m) for url, key, m in items) if x is not None)
+        if self.shuffle:
+            items = self._shuffle(items, part)
+        return items
+
+    def _read(self, slices, part, parts) -> Iterator[tuple[str, str, dict]]:
+        for ref, first, stop in slices:
+            try:
+                for i, (key, members) in enumerate(iter_tar_samples(ref.url)):
+                    if stop is not None and i >= stop:
+                        break
+                    if (first >= 0 and i >= first) or (first < 0 and i % parts == part):
+                        yield ref.url, key, members
+            except ShardError as exc:
+                self._error(str(exc))
+
+    def _decode(self, url: str, key: str, members: dict) -> dict | None:
+        where = f"{url}: sample {key!r}"
+        try:
+            out = decode_sample(members, where, self.modalities)
+            meta = out["meta"]
+            idx = select_frames(meta, self.num_frames, self.clip_len, self.frame_stride,
+                                self.clip_start, self.keyframes_only,
+                                derive_seed(self.seed, "clip", self.epoch, key), where)
+            out = apply_resize_crop(out, idx, self.resize, self.crop)
+            return to_tensors(out, idx, key, self.with_meta)
+        except FormatError as exc:
+            self._error(str(exc))
+            return None
+
+    def _error(self, message: str) -> None:
+        if self.on_error == "raise":
+            raise FormatError(message) if "shard" not in message else ShardError(message)
+        self.errors.append(message)
+        warnings.warn(f"skipped: {message}", RuntimeWarning, stacklevel=2)
+
+    def _shuffle(self, items, part) -> Iterator:
+        rng = np.random.default_rng(derive_seed(self.seed, "buffer", self.epoch, part))
+        buf = []
+        for item in items:
+            buf.append(item)
+            if len(buf) >= self.shuffle_buffer:
+                j = int(rng.integers(len(buf)))
+                buf[j], buf[-1] = buf[-1], buf[j]
+                yield buf.pop()
+        rng.shuffle(buf)
+        yield from buf
+
+
+def to_tensors(out: dict, idx: np.ndarray, key: str, with_meta: bool) -> dict[str, Any]:
+    meta = out["meta"]
+    item: dict[str, Any] = {
+        "key": key, "episode_id": meta["episode_id"], "camera": meta["camera"],
+        "instruction": meta.get("instruction", ""), "embodiment": meta.get("embodiment", ""),
+        "split": meta.get("split", ""), "depth_kind": meta.get("depth", {}).get("kind", ""),
+        "fps": float(meta.get("fps", 0.0)), "frame_index": torch.from_numpy(idx.astype(np.int64)),
+        "K": torch.tensor(out["K"], dtype=torch.float32),
+        "T_world_cam": torch.tensor(np.asarray(meta["T_world_cam"])[idx], dtype=torch.float32),
+    }
+    chw = {"rgb": (0, 3, 1, 2), "normal": (0, 3, 1, 2), "flow": (0, 3, 1, 2)}
+    for name in ("rgb", "normal", "flow"):
+        if name in out:
+            item[name] = torch.from_numpy(np.ascontiguousarray(out[name])).permute(*chw[name])
+    for name in ("depth", "depth_valid", "segmentation", "valid"):
+        if name in out:
+            item[name] = torch.from_numpy(np.ascontiguousarray(out[name]))[:, None]
+    for name in ("action", "state"):
+        if name in meta:
+            item[name] = torch.tensor(np.asarray(meta[name], dtype=np.float32)[idx])
+    if with_meta:
+        item["meta"] = json.dumps(meta)
+    return item
+
+
+def open_dataset(source, *, split=None, modalities: Sequence[str] | None = "stored", **options) -> ClipDataset:
+    """Open a dataset folder, manifest, shard path/URL, brace pattern or list of those.
+
+    Defaults follow docs/loader.md: every stored sample exactly once, whole clips, stored resolution,
+    all splits, all stored modalities. Options: split, modalities (list, or None/"stored" for all),
+    num_frames (N evenly spaced), clip_len + frame_stride + clip_start ("first"|"random"),
+    keyframes_only, resize=(H, W), crop=(H, W), shuffle, shuffle_buffer, seed, rank, world_size,
+    on_error ("raise"|"skip"), with_meta.
+    """
+    if isinstance(modalities, str):
+        if modalities != "stored":
+            raise ValueError("modalities must be a list of names, None or 'stored'")
+        modalities = None
+    refs = resolve_shards(source, split)
+    return ClipDataset(refs, tuple(modalities) if modalities is not None else None, **options)

@@ -1,0 +1,97 @@
+"""`dataengine verify`: re-hash every shard, decode every sample, check it against the format."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import FormatError, ShardError
+from .format import decode_sample
+from .manifest import read_manifest
+from .shards import iter_tar_samples
+
+
+@dataclass
+class VerifyReport:
+    shards: int = 0
+    samples: int = 0
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def check_sample(dec: dict, where: str) -> list[str]:
+    """Format checks beyond decoding: shapes agree with meta, depth valid, normals unit length."""
+    meta, problems = dec["meta"], []
+    T, H, W = meta["num_frames"], meta.get("height"), meta.get("width")
+    for name in ("rgb", "depth", "normal", "segmentation", "flow"):
+        if name in dec and tuple(dec[name].shape[:3]) != (T, H, W):
+            problems.append(f"{where}: {name} has shape {dec[name].shape}, meta says {T}x{H}x{W}")
+    if np.asarray(meta["T_world_cam"]).shape != (T, 4, 4):
+        problems.append(f"{where}: T_world_cam is not [{T},4,4]")
+    K = np.asarray(meta["K"])
+    if K.shape != (3, 3) or K[0, 0] <= 0 or K[1, 1] <= 0:
+        problems.append(f"{where}: K is not a valid pinhole matrix")
+    if "depth" in dec:
+        d = dec["depth"]
+        if not np.isfinite(d).all() or (meta["depth"]["kind"] == "metric" and (d < 0).any()):
+            problems.append(f"{where}: depth has non-finite or negative values")
+    if "normal" in dec:
+        n = np.linalg.norm(dec["normal"], axis=-1)
+        bad = (n > 0.5) & (np.abs(n - 1) > 1e-3)
+        if bad.any():
+            problems.append(f"{where}: {int(bad.sum())} normals are not unit length")
+    for name in ("action", "state"):
+        if name in meta and len(meta[name]) != T:
+            problems.append(f"{where}: {name} has {len(meta[name])} rows, expected {T}")
+    return problems
+
+
+def verify_dataset(path: str | Path, progress: bool = False) -> VerifyReport:
+    root, manifest = read_manifest(path)
+    report = VerifyReport()
+    seen: set[str] = set()
+    from tqdm import tqdm
+
+    for entry in tqdm(manifest["shards"], unit="shard", disable=not progress, desc="verify"):
+        report.shards += 1
+        shard = root / entry["path"]
+        if not shard.is_file():
+            report.problems.append(f"{entry['path']}: missing")
+            continue
+        if sha256_file(shard) != entry["sha256"]:
+            report.problems.append(f"{entry['path']}: sha256 differs from the manifest")
+        keys = []
+        try:
+            for key, members in iter_tar_samples(str(shard)):
+                keys.append(key)
+                where = f"{entry['path']}: sample {key!r}"
+                if key in seen:
+                    report.problems.append(f"{where}: duplicate key")
+                seen.add(key)
+                try:
+                    report.problems += check_sample(decode_sample(members, where), where)
+                except FormatError as exc:
+                    report.problems.append(str(exc))
+        except ShardError as exc:
+            report.problems.append(f"{entry['path']}: {exc}")
+        report.samples += len(keys)
+        if len(keys) != entry["samples"]:
+            report.problems.append(f"{entry['path']}: {len(keys)} samples, manifest lists {entry['samples']}")
+    total = manifest.get("totals", {}).get("samples")
+    if total is not None and total != report.samples:
+        report.problems.append(f"manifest totals list {total} samples, shards hold {report.samples}")
+    return report
