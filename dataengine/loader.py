@@ -176,7 +176,7 @@ class ClipDataset(IterableDataset):
                     if (first >= 0 and i >= first) or (first < 0 and i % parts == part):
                         yield ref.url, key, members
             except ShardError as exc:
-                self._error(str(exc))
+                self._error(exc)
 
     def _decode(self, url: str, key: str, members: dict) -> dict | None:
         where = f"{url}: sample {key!r}"
@@ -189,14 +189,16 @@ class ClipDataset(IterableDataset):
             out = apply_resize_crop(out, idx, self.resize, self.crop)
             return to_tensors(out, idx, key, self.with_meta)
         except FormatError as exc:
-            self._error(str(exc))
+            self._error(exc)
             return None
 
-    def _error(self, message: str) -> None:
+    def _error(self, exc: FormatError) -> None:
+        """The one error policy of every stage: raise, or skip + warn + count (never silently)."""
         if self.on_error == "raise":
-            raise FormatError(message) if "shard" not in message else ShardError(message)
-        self.errors.append(message)
-        warnings.warn(f"skipped: {message}", RuntimeWarning, stacklevel=2)
+            raise exc
+        self.errors.append(str(exc))
+        log.warning("skipped: %s", exc)
+        warnings.warn(f"skipped: {exc}", RuntimeWarning, stacklevel=2)
 
     def _shuffle(self, items, part) -> Iterator:
         rng = np.random.default_rng(derive_seed(self.seed, "buffer", self.epoch, part))

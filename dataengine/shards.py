@@ -9,13 +9,12 @@ ever unpickled; every error names the shard.
 from __future__ import annotations
 
 import hashlib
+import io
 import os
 import tarfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Iterator
-
-import webdataset as wds
 
 from .errors import ShardError
 
@@ -83,6 +82,26 @@ def sample_tar_size(sample: dict) -> int:
     return total
 
 
+class _TarSampleWriter:
+    """Samples as ustar members `<key>.<suffix>`, sorted by suffix, with fixed headers (mtime 0,
+    no owner names, mode 0444) so that the same samples always give the same bytes. This is the
+    layout webdataset's TarWriter produces; we avoid importing webdataset (and torch) in workers."""
+
+    def __init__(self, fileobj):
+        self.tar = tarfile.open(fileobj=fileobj, mode="w|", format=tarfile.USTAR_FORMAT)
+
+    def write(self, sample: dict) -> None:
+        key = sample["__key__"]
+        for suffix in sorted(k for k in sample if not k.startswith("__")):
+            data = sample[suffix]
+            info = tarfile.TarInfo(f"{key}.{suffix}")
+            info.size, info.mtime, info.mode = len(data), 0, 0o444
+            self.tar.addfile(info, io.BytesIO(data))
+
+    def close(self) -> None:
+        self.tar.close()
+
+
 class ShardWriter:
     """Writes samples into `<root>/<prefix>-<part:03d>.tar` shards, rolling over on count/size.
 
@@ -115,7 +134,7 @@ class ShardWriter:
         tmp = temp_name(final)
         f = open(tmp, "wb")
         hf = _HashingFile(f)
-        writer = wds.TarWriter(hf, user="", group="", mode=0o444, mtime=0, encoder=False)
+        writer = _TarSampleWriter(hf)
         self._open = {"name": name, "final": final, "tmp": tmp, "f": f, "hf": hf, "writer": writer,
                       "keys": [], "payload": 0}
 
@@ -144,6 +163,8 @@ class ShardWriter:
 
 def open_stream(url: str):
     """A binary stream for a local path, file://, http(s):// or pipe: URL (webdataset's gopen)."""
+    import webdataset as wds  # imports torch: keep it out of build workers
+
     try:
         return wds.gopen(url, "rb")
     except Exception as exc:  # gopen raises plain Exceptions for unknown schemes and failing pipes
