@@ -19,7 +19,10 @@ from ... import geometry
 
 NEAR, FAR = 0.01, 6.0
 MAX_RAYS = 16383            # rayTestBatch's limit per call
-AGREE_M = 0.004             # ray hit vs z-buffer depth tolerance for a trusted pixel
+AGREE_M = 0.004             # point-on-surface tolerance for a trusted pixel (primitives: exact)
+# Mesh links (the Panda) are convex hulls with a collision margin of about 4 mm in Bullet: their ray
+# hits sit that far outside the drawn surface, so a looser tolerance applies to them.
+MESH_AGREE_M = 0.008
 # Fixed cameras: (eye, target); the robot base is at x = -0.55 facing +x, the workspace near x = 0.05.
 FIXED_POSES = {
     "front": ((1.0, 0.0, 0.55), (-0.05, 0.0, 0.05)),
@@ -101,31 +104,43 @@ def pixel_rays(K, T_world_cam, height, width):
     return np.broadcast_to(eye, d_world.shape), eye + FAR * d_world
 
 
-def raycast(cid, K, T_world_cam, height, width, threads=1):
-    """(z-depth [H,W] (0 = miss), world normals [H,W,3], hit body uid [H,W]) from ray casts."""
-    starts, ends = pixel_rays(K, T_world_cam, height, width)
-    frac = np.zeros(len(starts))
-    normals = np.zeros((len(starts), 3))
-    uids = np.full(len(starts), -1)
-    for i in range(0, len(starts), MAX_RAYS):
-        hits = p.rayTestBatch(starts[i:i + MAX_RAYS].tolist(), ends[i:i + MAX_RAYS].tolist(),
+def cast(cid, starts, ends, threads=1):
+    """(hit fraction [N], world normal [N,3], body uid [N], -1 = miss) of rays, in batches."""
+    n = len(starts)
+    frac, normals, uids = np.zeros(n), np.zeros((n, 3)), np.full(n, -1)
+    for i in range(0, n, MAX_RAYS):
+        hits = p.rayTestBatch(np.asarray(starts[i:i + MAX_RAYS]).tolist(),
+                              np.asarray(ends[i:i + MAX_RAYS]).tolist(),
                               numThreads=threads, physicsClientId=cid)
         uids[i:i + len(hits)] = [h[0] for h in hits]
         frac[i:i + len(hits)] = [h[2] for h in hits]
         normals[i:i + len(hits)] = [h[4] for h in hits]
-    hit = uids >= 0
-    z = np.where(hit, frac * FAR, 0.0)
+    return frac, normals, uids
+
+
+def raycast(cid, K, T_world_cam, height, width, threads=1):
+    """(z-depth [H,W] (0 = miss), world normals [H,W,3], hit body uid [H,W]) from ray casts."""
+    starts, ends = pixel_rays(K, T_world_cam, height, width)
+    frac, normals, uids = cast(cid, starts, ends, threads)
+    z = np.where(uids >= 0, frac * FAR, 0.0)
     return z.reshape(height, width), normals.reshape(height, width, 3), uids.reshape(height, width)
 
 
-def normals_and_valid(cid, K, T_world_cam, depth, raw_seg, threads=1, mode="raycast"):
-    """Camera-frame unit normals facing the camera and the trusted-geometry mask."""
+def normals_and_valid(cid, K, T_world_cam, depth, raw_seg, threads=1, mode="geometry"):
+    """Camera-frame unit normals facing the camera and the trusted-geometry mask.
+
+    mode: "geometry" (analytic per primitive, ray casts for meshes), "raycast" (every pixel) or
+    "depth" (geometry.depth_to_normals on the linearised depth; every depth pixel valid).
+    """
     fallback = geometry.depth_to_normals(depth, K)
     if mode == "depth":
         return fallback, depth > 0
+    if mode == "geometry":
+        from . import normals
+        return normals.compute(cid, K, T_world_cam, depth, raw_seg, threads)
     z_ray, n_world, uids = raycast(cid, K, T_world_cam, *depth.shape, threads=threads)
     seg_uid = np.where(raw_seg >= 0, raw_seg & ((1 << 24) - 1), -1)
-    agree = (depth > 0) & (uids >= 0) & (np.abs(z_ray - depth) < AGREE_M) & (uids == seg_uid)
+    agree = (depth > 0) & (uids >= 0) & (np.abs(z_ray - depth) < MESH_AGREE_M) & (uids == seg_uid)
     n_cam = n_world @ T_world_cam[:3, :3]           # R^T n, row-wise
     pts = geometry.backproject(depth, K)
     flip = np.sum(n_cam * pts, axis=-1) > 0          # face the camera

@@ -11,8 +11,6 @@ from __future__ import annotations
 import numpy as np
 import pybullet as p
 
-from . import sim
-
 ARM = list(range(7))
 FINGERS = [9, 10]
 EE_LINK = 11                      # panda_grasptarget: between the finger tips
@@ -138,5 +136,3 @@ def top_down(yaw: float = 0.0) -> np.ndarray:
     """Gripper pointing straight down, fingers closing along the world axis rotated by yaw."""
     return np.array(p.getQuaternionFromEuler([np.pi, 0.0, yaw]))
 
-
-_ = sim  # the control rate is sim.SIM_HZ; imported for readers of this module

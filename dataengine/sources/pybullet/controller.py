@@ -1,0 +1,124 @@
+"""Runs a robot program in the simulator and records snapshots for later rendering.
+
+Simulating and rendering are separated: the expert runs at the physics rate without rendering, and
+every `steps_per_frame` steps the poses of all moving bodies are recorded. Only when the attempt
+passes its success predicate are the selected snapshots restored and rendered, so failed attempts
+(retried with another seed) cost no rendering.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+from scipy.spatial.transform import Rotation, Slerp
+
+from . import sim
+
+
+@dataclass
+class Snapshot:
+    step: int
+    joints: np.ndarray          # [9] arm + fingers
+    velocities: np.ndarray      # [9]
+    gripper_closed: bool
+    ee: np.ndarray              # [4,4] world <- grasp target
+    hand: tuple                 # (pos, orn) of the hand link (wrist camera mount)
+    target: np.ndarray          # [7] commanded pose: position, axis-angle, gripper (the action)
+    bodies: dict                # uid -> (pos, orn, [joint positions])
+
+
+class Runner:
+    def __init__(self, cid, scene, robot, steps_per_frame: int, on_step=None):
+        self.cid, self.scene, self.robot = cid, scene, robot
+        self.steps_per_frame = steps_per_frame
+        self.on_step = on_step          # task hook, e.g. latching "the button was pressed"
+        self.snapshots: list[Snapshot] = []
+        self.t = 0
+        self.record = True
+        self._moving = None             # bodies that can move (fixed lazily: after the scene is built)
+
+    # -- low level ---------------------------------------------------------------------------
+    def step(self, pos=None, orn=None) -> None:
+        r = self.robot
+        r.command(r.target_pos if pos is None else pos, r.target_orn if orn is None else orn)
+        p.stepSimulation(physicsClientId=self.cid)
+        r.try_attach()
+        if self.on_step is not None:
+            self.on_step()
+        if self.record and self.t % self.steps_per_frame == 0:
+            self.snapshots.append(self.snapshot())
+        self.t += 1
+
+    def snapshot(self) -> Snapshot:
+        r = self.robot
+        pos, orn = r.ee_pose()
+        ee = np.eye(4)
+        ee[:3, :3], ee[:3, 3] = Rotation.from_quat(orn).as_matrix(), pos
+        target = np.concatenate([r.target_pos, Rotation.from_quat(r.target_orn).as_rotvec(),
+                                 [float(r.gripper_closed)]])
+        return Snapshot(self.t, r.joints(), r.joint_velocities(), r.gripper_closed, ee,
+                        r.hand_pose(), target, body_states(self.cid, self.moving()))
+
+    def moving(self) -> list[int]:
+        if self._moving is None:
+            self._moving = [u for u in self.scene.bodies.values()
+                            if p.getDynamicsInfo(u, -1, physicsClientId=self.cid)[0] > 0
+                            or p.getNumJoints(u, physicsClientId=self.cid) > 0]
+        return self._moving
+
+    # -- motion primitives -------------------------------------------------------------------
+    def move(self, pos, orn=None, speed=0.4, ang_speed=2.0, settle=0.003, max_settle=90) -> None:
+        """Straight line with smooth timing to an end-effector pose, then wait until it is reached."""
+        r = self.robot
+        p0, q0 = r.target_pos.copy(), r.target_orn.copy()
+        pos = np.asarray(pos, float)
+        orn = q0 if orn is None else np.asarray(orn, float)
+        angle = (Rotation.from_quat(q0).inv() * Rotation.from_quat(orn)).magnitude()
+        seconds = max(np.linalg.norm(pos - p0) / speed, angle / ang_speed, 0.15)
+        n = int(np.ceil(seconds * sim.SIM_HZ))
+        slerp = Slerp([0, 1], Rotation.from_quat([q0, orn]))
+        for i in range(1, n + 1):
+            s = 0.5 - 0.5 * np.cos(np.pi * i / n)
+            self.step(p0 + s * (pos - p0), slerp(s).as_quat())
+        for _ in range(max_settle):
+            if np.linalg.norm(r.ee_pose()[0] - pos) < settle:
+                break
+            self.step()
+
+    def path(self, points, orns=None, speed=0.25) -> None:
+        for i, pt in enumerate(points):
+            self.move(pt, None if orns is None else orns[i], speed=speed, max_settle=0)
+
+    def gripper(self, closed: bool, steps: int = 60) -> None:
+        self.robot.set_gripper(closed)
+        self.hold(steps)
+
+    def hold(self, steps: int = 30) -> None:
+        for _ in range(steps):
+            self.step()
+
+    def settle_world(self, steps: int = 60) -> None:
+        """Let objects come to rest before the episode starts (not recorded)."""
+        self.record, was = False, self.record
+        self.hold(steps)
+        self.t, self.record = 0, was
+
+
+def body_states(cid, uids) -> dict:
+    out = {}
+    for uid in uids:
+        pos, orn = p.getBasePositionAndOrientation(uid, physicsClientId=cid)
+        n = p.getNumJoints(uid, physicsClientId=cid)
+        q = [s[0] for s in p.getJointStates(uid, range(n), physicsClientId=cid)] if n else []
+        out[uid] = (pos, orn, q)
+    return out
+
+
+def restore(cid, states: dict) -> None:
+    """Put every body where a snapshot saw it (for rendering only: velocities are not restored)."""
+    for uid, (pos, orn, q) in states.items():
+        p.resetBasePositionAndOrientation(uid, pos, orn, physicsClientId=cid)
+        for j, qj in enumerate(q):
+            p.resetJointState(uid, j, qj, physicsClientId=cid)
