@@ -39,7 +39,7 @@ def decode_png(data: bytes, num_frames: int, channels: int, dtype) -> np.ndarray
         raise ValueError(f"PNG is {img.shape} {img.dtype}, expected {num_frames} stacked frames "
                          f"with {channels} channel(s) of {np.dtype(dtype)}")
     if channels == 3:
-        img = img[..., ::-1]
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)  # one SIMD pass; a [..., ::-1] view costs a copy later
     H = img.shape[0] // num_frames
     return img.reshape(num_frames, H, *img.shape[1:])
 
@@ -78,7 +78,11 @@ def decode_depth_png(data: bytes, num_frames: int, offset: float, step: float):
     """-> (depth float32 [T,H,W] with 0 where invalid, valid bool [T,H,W])."""
     q = decode_png(data, num_frames, 1, np.uint16)
     valid = q > 0
-    depth = np.where(valid, offset + (q.astype(np.float64) - 1) * step, 0.0).astype(np.float32)
+    # float32 arithmetic: its rounding (< 1 um below 10 m) is far under the 0.05 mm quantisation.
+    depth = q.astype(np.float32)
+    depth *= np.float32(step)
+    depth += np.float32(offset - step)
+    depth[~valid] = 0.0
     return depth, valid
 
 
@@ -90,8 +94,10 @@ def encode_normal_png(normal: np.ndarray) -> bytes:
 
 
 def decode_normal_png(data: bytes, num_frames: int) -> np.ndarray:
-    q = decode_png(data, num_frames, 3, np.uint16)
-    return (q.astype(np.float32) * (2.0 / Q_MAX) - 1.0).astype(np.float32)
+    n = decode_png(data, num_frames, 3, np.uint16).astype(np.float32)
+    n *= np.float32(2.0 / Q_MAX)
+    n -= np.float32(1.0)
+    return n
 
 
 def encode_h264(rgb: np.ndarray, fps: float, crf: int = 18) -> bytes:

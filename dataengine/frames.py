@@ -39,9 +39,10 @@ def apply_resize_crop(out: dict, idx: np.ndarray, resize, crop) -> dict:
     """Select frames, then resize to `resize`=(H, W) and centre-crop to `crop`=(H, W); K follows."""
     K = np.asarray(out["meta"]["K"], dtype=np.float64)
     res = {"meta": out["meta"]}
+    whole = len(idx) == int(out["meta"]["num_frames"]) and np.array_equal(idx, np.arange(len(idx)))
     for name in ("rgb", "depth", "depth_valid", "normal", "segmentation", "valid", "flow"):
         if name in out:
-            res[name] = out[name][idx]
+            res[name] = out[name] if whole else out[name][idx]  # fancy indexing copies: avoid it
     if resize is not None:
         H, W = next(v for k, v in res.items() if k != "meta").shape[1:3]
         h, w = resize

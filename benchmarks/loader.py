@@ -1,0 +1,109 @@
+"""Loader throughput: frames/s delivered to a consumer for RGB+depth+normal clips.
+
+Compares `open_dataset` (through a torch DataLoader with 0 and 2 workers) against reading the same
+tar members with plain `tarfile` and decoding them with OpenCV in the same run (1 process and
+2 processes), at 128x128 and 256x256. Usage:
+
+    python benchmarks/loader.py [--clips 96] [--frames 8] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import sys
+import tarfile
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from torch.utils.data import DataLoader
+
+from dataengine import open_dataset
+from dataengine.build import build
+from dataengine.recipe import parse_recipe
+
+
+def make_dataset(root: Path, res: int, clips: int, frames: int) -> Path:
+    recipe = parse_recipe({
+        "name": f"bench{res}", "seed": 0,
+        "sources": [{"name": "proc", "type": "procedural", "episodes": clips // 2,
+                     "params": {"frames": frames, "height": res, "width": res, "cameras": ["front", "left"]}}],
+        "shards": {"max_samples": 16, "episodes_per_task": 4}, "executor": {"workers": 2}})
+    out = root / f"res{res}"
+    build(recipe, out, progress=False)
+    return out
+
+
+def plain_read(paths: list[str]) -> int:
+    """Read + decode rgb/depth/normal members with tarfile and OpenCV; returns frames decoded."""
+    frames = 0
+    for path in paths:
+        with tarfile.open(path, "r|") as tar:
+            for info in tar:
+                data = tar.extractfile(info).read()
+                name = info.name.split(".", 1)[1]
+                if name in ("rgb.png", "depth.png", "normal.png"):
+                    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+                    if name == "normal.png":
+                        img.astype(np.float32)
+                elif name == "meta.json":
+                    frames += json.loads(data)["num_frames"]
+    return frames
+
+
+def time_plain(shards: list[str], workers: int) -> float:
+    t0 = time.perf_counter()
+    if workers == 0:
+        frames = plain_read(shards)
+    else:
+        with mp.get_context("forkserver").Pool(workers) as pool:
+            frames = sum(pool.map(plain_read, [shards[i::workers] for i in range(workers)]))
+    return frames / (time.perf_counter() - t0)
+
+
+def time_ours(root: Path, workers: int) -> float:
+    ds = open_dataset(root, modalities=["rgb", "depth", "normal"])
+    loader = DataLoader(ds, batch_size=4, num_workers=workers,
+                        multiprocessing_context="forkserver" if workers else None)
+    t0 = time.perf_counter()
+    frames = 0
+    for batch in loader:
+        frames += batch["rgb"].shape[0] * batch["rgb"].shape[1]
+    return frames / (time.perf_counter() - t0)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--clips", type=int, default=96)
+    ap.add_argument("--frames", type=int, default=8)
+    ap.add_argument("--repeats", type=int, default=3, help="best of N runs per row")
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for res in (128, 256):
+            root = make_dataset(Path(tmp), res, args.clips, args.frames)
+            shards = sorted(str(p) for p in (root / "shards").glob("*.tar"))
+            for workers in (0, 2):
+                plain = max(time_plain(shards, workers) for _ in range(args.repeats))
+                ours = max(time_ours(root, workers) for _ in range(args.repeats))
+                rows.append({"resolution": res, "workers": workers, "frames_per_s": round(ours, 1),
+                             "baseline": "plain tar", "baseline_frames_per_s": round(plain, 1),
+                             "ratio": round(ours / plain, 3)})
+    print(f"{'res':>5} {'workers':>7} {'ours fr/s':>10} {'plain tar fr/s':>15} {'ours/plain':>10}")
+    for r in rows:
+        print(f"{r['resolution']:>5} {r['workers']:>7} {r['frames_per_s']:>10.0f} "
+              f"{r['baseline_frames_per_s']:>15.0f} {r['ratio']:>10.2f}")
+    if args.json:
+        args.json.write_text(json.dumps({"rows": rows, "clips": args.clips, "frames": args.frames}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
