@@ -25,7 +25,7 @@ AGREE_M = 0.004             # point-on-surface tolerance for a trusted pixel (pr
 MESH_AGREE_M = 0.008
 # Fixed cameras: (eye, target); the robot base is at x = -0.55 facing +x, the workspace near x = 0.05.
 FIXED_POSES = {
-    "front": ((1.0, 0.0, 0.55), (-0.05, 0.0, 0.05)),
+    "front": ((0.8, 0.0, 0.5), (-0.1, 0.0, 0.05)),
     "overhead": ((0.02, 0.0, 1.15), (0.07, 0.0, 0.0)),
     "left_shoulder": ((-0.4, 0.5, 0.6), (0.15, -0.05, 0.0)),
     "right_shoulder": ((-0.4, -0.5, 0.6), (0.15, 0.05, 0.0)),
