@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from .base import Task
-from .pick import PickAndPlace
+from .lids import LidOff, OpenJar
+from .pick import PickAndPlace, PutInHolder, StackBlocks, TakeOffScale
 
-_ALL: list[type[Task]] = [PickAndPlace]
+_ALL: list[type[Task]] = [PickAndPlace, StackBlocks, PutInHolder, TakeOffScale, OpenJar, LidOff]
 TASKS: dict[str, type[Task]] = {cls.name: cls for cls in _ALL}
