@@ -227,6 +227,8 @@ def to_tensors(out: dict, idx: np.ndarray, key: str, with_meta: bool) -> dict[st
     for name in ("rgb", "normal", "flow"):
         if name in out:
             item[name] = torch.from_numpy(np.ascontiguousarray(out[name])).permute(*chw[name])
+    if item["depth_kind"] == "metric":
+        out.pop("depth_valid", None)  # metric depth marks invalid pixels with 0: derivable, not shipped
     for name in ("depth", "depth_valid", "segmentation", "valid"):
         if name in out:
             item[name] = torch.from_numpy(np.ascontiguousarray(out[name]))[:, None]
