@@ -56,25 +56,42 @@ def plain_read(paths: list[str]) -> int:
     return frames
 
 
-def time_plain(shards: list[str], workers: int) -> float:
-    t0 = time.perf_counter()
-    if workers == 0:
-        frames = plain_read(shards)
-    else:
-        with mp.get_context("forkserver").Pool(workers) as pool:
-            frames = sum(pool.map(plain_read, [shards[i::workers] for i in range(workers)]))
-    return frames / (time.perf_counter() - t0)
+def time_plain(shards: list[str], workers: int, repeats: int) -> float:
+    """Best frames/s of `repeats` passes; worker processes are started (and warmed) before timing."""
+    best = 0.0
+    pool = mp.get_context("forkserver").Pool(workers) if workers else None
+    try:
+        if pool:
+            pool.map(plain_read, [shards[:1]] * workers)
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            if pool:
+                frames = sum(pool.map(plain_read, [shards[i::workers] for i in range(workers)]))
+            else:
+                frames = plain_read(shards)
+            best = max(best, frames / (time.perf_counter() - t0))
+    finally:
+        if pool:
+            pool.close()
+    return best
 
 
-def time_ours(root: Path, workers: int) -> float:
+def time_ours(root: Path, workers: int, repeats: int) -> float:
+    """Best frames/s over `repeats` epochs after one warm-up epoch (persistent workers), as a
+    training loop sees it."""
     ds = open_dataset(root, modalities=["rgb", "depth", "normal"])
-    loader = DataLoader(ds, batch_size=4, num_workers=workers,
+    loader = DataLoader(ds, batch_size=4, num_workers=workers, persistent_workers=workers > 0,
                         multiprocessing_context="forkserver" if workers else None)
-    t0 = time.perf_counter()
-    frames = 0
-    for batch in loader:
-        frames += batch["rgb"].shape[0] * batch["rgb"].shape[1]
-    return frames / (time.perf_counter() - t0)
+    best = 0.0
+    for epoch in range(repeats + 1):
+        ds.set_epoch(epoch)
+        t0 = time.perf_counter()
+        frames = 0
+        for batch in loader:
+            frames += batch["rgb"].shape[0] * batch["rgb"].shape[1]
+        if epoch:
+            best = max(best, frames / (time.perf_counter() - t0))
+    return best
 
 
 def main(argv=None) -> int:
@@ -91,8 +108,8 @@ def main(argv=None) -> int:
             root = make_dataset(Path(tmp), res, args.clips, args.frames)
             shards = sorted(str(p) for p in (root / "shards").glob("*.tar"))
             for workers in (0, 2):
-                plain = max(time_plain(shards, workers) for _ in range(args.repeats))
-                ours = max(time_ours(root, workers) for _ in range(args.repeats))
+                plain = time_plain(shards, workers, args.repeats)
+                ours = time_ours(root, workers, args.repeats)
                 rows.append({"resolution": res, "workers": workers, "frames_per_s": round(ours, 1),
                              "baseline": "plain tar", "baseline_frames_per_s": round(plain, 1),
                              "ratio": round(ours / plain, 3)})
