@@ -1,0 +1,1 @@
+"""Depth refinement by normal integration and 4D scene reconstruction."""

@@ -1,0 +1,121 @@
+"""Aggregation multigrid on the pixel grid, used as a preconditioner for conjugate gradients.
+
+Aggregates are the strongly connected parts of 2x2 pixel blocks (the grid gives the geometry; the
+strength test keeps depth discontinuities apart); on the finest level the prolongator is smoothed by
+one damped-Jacobi step (smoothed aggregation; deeper smoothing fills the coarse matrices in),
+coarse operators are Galerkin products P^T A P. A symmetric V-cycle (damped Jacobi before and after,
+a dense Cholesky solve at the bottom) is an SPD preconditioner, so PCG stays valid even when the
+hierarchy was built for an earlier IRLS iterate: that reuse is what makes repeated solves cheap.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+
+@dataclass
+class _Level:
+    A: sp.csr_matrix
+    dinv: np.ndarray            # omega / diag(A), the damped-Jacobi scaling
+    P: sp.csr_matrix | None     # prolongator to this level from the next coarser one
+    R: sp.csr_matrix | None     # P^T, stored to avoid transposing per cycle
+
+
+def _aggregate(A: sp.csr_matrix, rows: np.ndarray, cols: np.ndarray, theta: float):
+    """Aggregates: within each 2x2 block of grid nodes, the components joined by strong entries.
+
+    An entry is strong when |a_ij| >= theta * sqrt(a_ii a_jj). Splitting blocks along weak entries
+    keeps the two sides of a depth discontinuity (near-zero bilateral weight) in different
+    aggregates, so the coarse levels do not try to move both sides together.
+    Returns (aggregate id per node, block row and column per aggregate).
+    """
+    C = A.tocoo()
+    br, bc = rows // 2, cols // 2
+    d = np.abs(A.diagonal())
+    r, c = C.row, C.col
+    strong = ((r != c) & (br[r] == br[c]) & (bc[r] == bc[c])
+              & (np.abs(C.data) >= theta * np.sqrt(d[r] * d[c])))
+    n = A.shape[0]
+    G = sp.csr_matrix((np.ones(int(strong.sum())), (r[strong], c[strong])), shape=(n, n))
+    nc, agg = connected_components(G, directed=False)
+    crow, ccol = np.zeros(nc, np.int64), np.zeros(nc, np.int64)
+    crow[agg], ccol[agg] = br, bc
+    return agg, crow, ccol
+
+
+def _jacobi_scale(A: sp.csr_matrix, omega: float) -> np.ndarray:
+    d = A.diagonal()
+    return omega / np.where(d > 0, d, 1.0)
+
+
+class GridMultigrid:
+    """V-cycle preconditioner for an SPD matrix A on grid nodes at (rows, cols)."""
+
+    def __init__(self, A: sp.csr_matrix, rows: np.ndarray, cols: np.ndarray, coarsest: int = 300,
+                 smooth_levels: int = 1, omega: float = 2.0 / 3.0, sweeps: int = 1,
+                 theta: float = 0.05):
+        self.sweeps, self.omega = sweeps, omega
+        self.levels: list[_Level] = []
+        A = A.tocsr()
+        while A.shape[0] > coarsest and rows.size > 1:
+            agg, rows, cols = _aggregate(A, rows, cols, theta)
+            nc = int(agg.max()) + 1
+            if nc > 0.9 * A.shape[0]:  # barely coarsens (e.g. a one-pixel-wide mask): stop
+                break
+            P = sp.csr_matrix((np.ones(agg.size), (np.arange(agg.size), agg)), shape=(A.shape[0], nc))
+            if len(self.levels) < smooth_levels:  # P <- (I - omega D^-1 A) P: smoothed aggregation
+                P = (P - sp.diags(_jacobi_scale(A, omega)) @ (A @ P)).tocsr()
+            R = P.T.tocsr()
+            self.levels.append(_Level(A, _jacobi_scale(A, omega), P, R))
+            A = (R @ A @ P).tocsr()
+        self.levels.append(_Level(A, _jacobi_scale(A, omega), None, None))
+        dense = A.toarray()
+        # The bottom may be singular up to round-off (pure Laplacian): a relative shift keeps it SPD.
+        dense[np.diag_indices_from(dense)] += 1e-10 * max(float(np.abs(dense).max()), 1e-300)
+        self._chol = sla.cho_factor(dense, lower=True)
+
+    def __call__(self, b: np.ndarray) -> np.ndarray:
+        return self._cycle(0, b)
+
+    def _cycle(self, k: int, b: np.ndarray) -> np.ndarray:
+        lev = self.levels[k]
+        if lev.P is None:
+            return sla.cho_solve(self._chol, b)
+        x = lev.dinv * b
+        for _ in range(self.sweeps - 1):
+            x += lev.dinv * (b - lev.A @ x)
+        r = b - lev.A @ x
+        x += lev.P @ self._cycle(k + 1, lev.R @ r)
+        for _ in range(self.sweeps):
+            x += lev.dinv * (b - lev.A @ x)
+        return x
+
+
+def pcg(A: sp.csr_matrix, b: np.ndarray, x0: np.ndarray, M, rtol: float = 1e-3,
+        maxiter: int = 200) -> tuple[np.ndarray, int]:
+    """Preconditioned conjugate gradients from x0 until ||b - A x|| <= rtol ||b||. Returns (x, iters)."""
+    x = x0.copy()
+    r = b - A @ x
+    target = rtol * np.linalg.norm(b)
+    if np.linalg.norm(r) <= target:
+        return x, 0
+    z = M(r)
+    p = z.copy()
+    rz = r @ z
+    for it in range(1, maxiter + 1):
+        Ap = A @ p
+        alpha = rz / (p @ Ap)
+        x += alpha * p
+        r -= alpha * Ap
+        if np.linalg.norm(r) <= target:
+            return x, it
+        z = M(r)
+        rz_new = r @ z
+        p = z + (rz_new / rz) * p
+        rz = rz_new
+    return x, maxiter
