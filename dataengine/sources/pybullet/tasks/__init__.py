@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from .articulated import CloseBox, OpenDrawer, OpenMicrowave, PushButton
 from .base import Task
 from .lids import LidOff, OpenJar
 from .pick import PickAndPlace, PutInHolder, StackBlocks, TakeOffScale
 
-_ALL: list[type[Task]] = [PickAndPlace, StackBlocks, PutInHolder, TakeOffScale, OpenJar, LidOff]
+_ALL: list[type[Task]] = [PickAndPlace, StackBlocks, PutInHolder, TakeOffScale, OpenJar, LidOff,
+                          OpenDrawer, OpenMicrowave, CloseBox, PushButton]
 TASKS: dict[str, type[Task]] = {cls.name: cls for cls in _ALL}

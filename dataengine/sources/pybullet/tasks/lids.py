@@ -17,7 +17,7 @@ class OpenJar(Task):
                     "twist the jar open")
 
     def build(self):
-        self.r, self.h = 0.035 * self.scale, 0.09 * self.scale
+        self.r, self.h = 0.026 * self.scale, 0.09 * self.scale   # the lid must fit the 8 cm gripper
         self.jar_xy = self.place(0.06)
         self.jar = self.scene.cylinder("jar", self.r, self.h, (*self.jar_xy, self.h / 2),
                                        self.colour((0.6, 0.8, 0.9, 1)))
