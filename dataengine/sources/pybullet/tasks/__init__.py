@@ -6,7 +6,8 @@ from .articulated import CloseBox, OpenDrawer, OpenMicrowave, PushButton
 from .base import Task
 from .lids import LidOff, OpenJar
 from .pick import PickAndPlace, PutInHolder, StackBlocks, TakeOffScale
+from .tools import SweepToDustpan, WaterPlants
 
 _ALL: list[type[Task]] = [PickAndPlace, StackBlocks, PutInHolder, TakeOffScale, OpenJar, LidOff,
-                          OpenDrawer, OpenMicrowave, CloseBox, PushButton]
+                          OpenDrawer, OpenMicrowave, CloseBox, PushButton, SweepToDustpan, WaterPlants]
 TASKS: dict[str, type[Task]] = {cls.name: cls for cls in _ALL}

@@ -103,7 +103,7 @@ class CloseBox(_Articulated):
     description = "Grasp the open lid of a box and swing it shut."
     instructions = ("close the box", "shut the lid of the box", "close the lid",
                     "put the lid down on the box")
-    X_RANGE, Y_RANGE = (0.0, 0.12), (-0.15, 0.15)
+    X_RANGE, Y_RANGE = (-0.06, 0.05), (-0.15, 0.15)   # the open lid sticks out far (+x)
 
     def build(self):
         self.w, self.d, self.h = 0.18 * self.scale, 0.14, 0.09
