@@ -1,0 +1,104 @@
+"""4D scene reconstruction: frame-by-frame normal integration with the paper's temporal terms.
+
+For frame i (from the first), on log-depth z:
+    L_s (bilateral normal integration)
+  + lambda_cd |M_d (z - log D^{i->(i-1)})|^2 + lambda_cb |M_b (z - log D^{i->(i-1)})|^2   (consistency)
+  + lambda_rd |M_d (z - log D^i)|^2 + lambda_rb |M_b (z - log D^i)|^2                     (regularisation)
+with D^{i->(i-1)} the previous refined depth warped along the backward flow and D^i the given depth
+(converted to metric first). Initialised with the given depth, as in the paper.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .bini import BiniProblem, solve_bini
+from .depth_kind import to_metric
+from .flow import backward_flows, motion_masks, warp_depth
+from .pointcloud import frame_points
+from .presets import TemporalWeights, get_preset
+
+
+@dataclass
+class ClipResult:
+    depth: np.ndarray                       # [T,H,W] refined metric depth (0 = invalid)
+    points: list = field(default_factory=list)   # per frame [N,3] float32 world points
+    colors: list = field(default_factory=list)   # per frame [N,3] uint8
+    dynamic: np.ndarray | None = None       # [T,H,W] bool
+    background: np.ndarray | None = None    # [T,H,W] bool
+    seconds_per_frame: list = field(default_factory=list)
+    iterations: list = field(default_factory=list)
+
+
+def _check_clip(rgb, depth, normal, K, T_world_cam):
+    T, H, W = depth.shape
+    if rgb.shape != (T, H, W, 3) or normal.shape != (T, H, W, 3) or K.shape != (3, 3):
+        raise ValueError(f"expected rgb/normal [T,H,W,3] and K [3,3] for depth {depth.shape}, got "
+                         f"{rgb.shape}, {normal.shape}, {K.shape}")
+    if T_world_cam.shape != (T, 4, 4):
+        raise ValueError(f"T_world_cam must be [T,4,4], got {T_world_cam.shape}")
+
+
+def _frame_terms(w: TemporalWeights, dyn, bg, given, warped, use_consistency, use_regularisation):
+    """Per-pixel weight and log-depth target of the data terms of one frame ([H,W] each)."""
+    lam = np.zeros(given.shape)
+    acc = np.zeros(given.shape)
+    if use_consistency and warped is not None:
+        ok = warped > 0
+        for m, l in ((dyn, w.lambda_cd), (bg, w.lambda_cb)):
+            wt = l * (m & ok)
+            lam += wt
+            acc += wt * np.log(np.where(ok, warped, 1.0))
+    if use_regularisation:
+        for m, l in ((dyn, w.lambda_rd), (bg, w.lambda_rb)):
+            wt = l * m
+            lam += wt
+            acc += wt * np.log(given)
+    return lam, np.where(lam > 0, acc / np.maximum(lam, 1e-300), 0.0)
+
+
+def refine_frame(normal, mask, K, given, lam, target, weights: TemporalWeights, **solver):
+    """One frame's solve; returns (refined depth [H,W], IRLS iterations)."""
+    problem = BiniProblem(normal, mask, K)
+    res = solve_bini(problem, k=weights.k, z0=np.log(given[mask]), lam=lam[mask],
+                     target=target[mask], **solver)
+    return res.depth, res.iterations
+
+
+def reconstruct_clip(rgb, depth, normal, K, T_world_cam, flow=None, depth_kind="metric",
+                     preset="rlbench", near=None, far=None, reference_depth=None,
+                     valid=None, use_consistency=True, use_regularisation=True,
+                     make_points=True, **solver) -> ClipResult:
+    """Refine a clip's depth with normals and flow, and build its 4D point cloud.
+
+    rgb [T,H,W,3] uint8; depth [T,H,W] of depth_kind ("metric", "relative", "disparity": see
+    depth_kind.py, near/far or reference_depth make it metric); normal [T,H,W,3] camera frame
+    (OpenCV, facing the camera); K [3,3]; T_world_cam [T,4,4]; flow [T,H,W,2] forward flow
+    (t -> t+1) or None for DIS flow on the RGB. preset: "rt1", "bridge", "rlbench" or weights.
+    """
+    _check_clip(rgb, depth, normal, K, T_world_cam)
+    w = get_preset(preset)
+    given_all = to_metric(depth, depth_kind, near, far, reference_depth)
+    back = backward_flows(rgb, flow)
+    dyn, bg = motion_masks(back, w.flow_threshold)
+    ok_all = (given_all > 0) & (np.linalg.norm(normal, axis=-1) > 0.5)
+    if valid is not None:
+        ok_all &= valid
+    out = ClipResult(np.zeros(depth.shape), dynamic=dyn, background=bg)
+    for i in range(depth.shape[0]):
+        t0 = time.perf_counter()
+        warped = warp_depth(out.depth[i - 1], back[i]) if i > 0 else None
+        lam, target = _frame_terms(w, dyn[i], bg[i], np.where(ok_all[i], given_all[i], 1.0), warped,
+                                   use_consistency, use_regularisation)
+        out.depth[i], its = refine_frame(normal[i], ok_all[i], K, np.where(ok_all[i], given_all[i], 1.0),
+                                         lam, target, w, **solver)
+        out.iterations.append(its)
+        out.seconds_per_frame.append(time.perf_counter() - t0)
+        if make_points:
+            p, c = frame_points(out.depth[i], K, T_world_cam[i], rgb[i])
+            out.points.append(p)
+            out.colors.append(c)
+    return out
