@@ -179,6 +179,7 @@ class TaskResult:
     failures: list[dict]
     counters: dict[str, int]
     depth: dict[str, dict]
+    complete: bool = True   # False: the executor gave up on the task; it has no record, a rerun redoes it
 
 
 def record_path(root: Path, task_id: str) -> Path:

@@ -7,6 +7,7 @@ and imported only when a recipe names them, so a broken or heavy plug-in costs n
 from __future__ import annotations
 
 import importlib
+import os
 from importlib.metadata import entry_points
 
 from .errors import InputError
@@ -22,12 +23,25 @@ GROUPS = {"source": ("dataengine.sources", BUILTIN_SOURCES),
           "annotator": ("dataengine.annotators", BUILTIN_ANNOTATORS)}
 
 
+def _from_environment(kind: str) -> dict[str, str]:
+    """Plug-ins named in DATAENGINE_PLUGINS ("source:name=module:attr,annotator:name=module:attr"):
+    a way to use a plug-in without packaging it; worker processes inherit the variable."""
+    found = {}
+    for entry in filter(None, os.environ.get("DATAENGINE_PLUGINS", "").split(",")):
+        k, _, rest = entry.strip().partition(":")
+        name, _, target = rest.partition("=")
+        if k == kind and name and ":" in target:
+            found[name] = target
+    return found
+
+
 def available(kind: str) -> dict[str, str]:
     """name -> 'module:attr' for every registered plug-in of a kind ('source' or 'annotator')."""
     group, builtins = GROUPS[kind]
     found = dict(builtins)
     for ep in entry_points(group=group):
         found.setdefault(ep.name, ep.value)
+    found.update(_from_environment(kind))
     return found
 
 

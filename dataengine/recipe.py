@@ -72,7 +72,8 @@ class EncodingConfig(_Strict):
 class ExecutorConfig(_Strict):
     type: Literal["local", "ray"] = "local"
     workers: int = Field(2, ge=0, description="worker processes (0: run in the calling process)")
-    address: str | None = None
+    address: str | None = Field(None, description="Ray cluster address; None starts a local one")
+    max_retries: int = Field(3, ge=0, description="Ray: retries of a task whose worker died")
 
 
 class Recipe(_Strict):
