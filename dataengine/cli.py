@@ -66,6 +66,22 @@ def _tasks(args) -> int:
     return 0
 
 
+def _inspect(args) -> int:
+    from .inspect import inspect
+
+    inspect(args.dataset, recipe=args.recipe, samples=args.samples, keys=args.keys,
+            save=args.save, spawn=args.spawn, serve=args.serve, port=args.port,
+            max_points=args.max_points)
+    return 0
+
+
+def _export(args) -> int:
+    from .export import export
+
+    print(export(args.dataset, args.to, args.out, episodes=args.episodes))
+    return 0
+
+
 def make_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dataengine", description="Build, check and stream RGB-DN datasets.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -89,6 +105,24 @@ def make_parser() -> argparse.ArgumentParser:
     i.set_defaults(func=_info)
     t = sub.add_parser("tasks", help="list the PyBullet tasks")
     t.set_defaults(func=_tasks)
+    n = sub.add_parser("inspect", help="log samples (or a recipe's first episode) to rerun")
+    n.add_argument("dataset", nargs="?", help="dataset folder, manifest, shard path or URL")
+    n.add_argument("--recipe", help="preview this recipe's first episode instead (no shards written)")
+    pick = n.add_mutually_exclusive_group()
+    pick.add_argument("--samples", type=int, help="the first K samples in stored order (default 4)")
+    pick.add_argument("--keys", nargs="+", help="exactly these sample keys")
+    n.add_argument("--save", help="write the recording to this .rrd file")
+    n.add_argument("--spawn", action="store_true", help="open a local rerun viewer")
+    n.add_argument("--serve", action="store_true", help="serve on 127.0.0.1 until Ctrl+C")
+    n.add_argument("--port", type=int, default=9876, help="viewer/server port (default 9876)")
+    n.add_argument("--max-points", type=int, default=20000, help="points per camera and frame")
+    n.set_defaults(func=_inspect)
+    x = sub.add_parser("export", help="export a dataset to LeRobot v3 or MCAP")
+    x.add_argument("dataset")
+    x.add_argument("--to", required=True, choices=["lerobot", "mcap"])
+    x.add_argument("out", help="output folder (lerobot) or .mcap file")
+    x.add_argument("--episodes", type=int, help="only the first K episodes (default: all)")
+    x.set_defaults(func=_export)
     return p
 
 
