@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from collections import defaultdict
+
 import numpy as np
 import pytest
 import rerun as rr
+from rerun.chunk import RrdReader
 
 from dataengine import cli
 from dataengine.format import Encoding, decode_sample, encode_clip
@@ -12,10 +15,32 @@ from dataengine.inspect import log_episode, log_sample
 from dataengine.inspect.depth import DEFAULT_ALIGNMENT
 from dataengine.sources import make_source
 
-from .rrd_summary import chunk_column, summarise
-
 IMAGE_LAYERS = {"rgb": "EncodedImage:blob", "depth": "EncodedDepthImage:blob",
                 "normal": "EncodedImage:blob", "segmentation": "SegmentationImage:buffer"}
+
+
+def summarise(path) -> dict[str, dict]:
+    out: dict[str, dict] = defaultdict(lambda: {"columns": set(), "rows": 0, "static": set()})
+    for chunk in RrdReader(str(path)).stream().to_chunks():
+        entry = out[str(chunk.entity_path).lstrip("/")]
+        names = {n for n in chunk.to_record_batch().schema.names if ":" in n}
+        if chunk.is_static:
+            entry["static"] |= names
+        else:
+            entry["columns"] |= names
+            entry["rows"] += chunk.num_rows
+    return dict(out)
+
+
+def chunk_column(path, entity: str, column: str) -> list:
+    """Every value of one column of one entity, in chunk order (pyarrow -> Python)."""
+    values = []
+    for chunk in RrdReader(str(path)).stream().to_chunks():
+        if str(chunk.entity_path).lstrip("/") == entity:
+            batch = chunk.to_record_batch()
+            if column in batch.schema.names:
+                values += batch.column(column).to_pylist()
+    return values
 
 
 def _episode(frames=5, **params):
