@@ -19,13 +19,13 @@ from .keyframes import discover
 from .randomization import Randomization, sample_appearance
 from .robot import STATE_NAMES, Panda
 from .scene import Scene, build_environment
-from .tasks import TASKS
+from .tasks import DEFAULT_TASKS, TASKS
 
 CameraName = Literal["front", "overhead", "left_shoulder", "right_shoulder", "wrist"]
 
 
 class PyBulletParams(SourceParams):
-    tasks: list[str] = Field(default_factory=lambda: list(TASKS))
+    tasks: list[str] = Field(default_factory=lambda: list(DEFAULT_TASKS))
     cameras: list[CameraName] = ["front", "wrist"]
     height: int = Field(128, ge=16, le=1024)
     width: int = Field(128, ge=16, le=1024)

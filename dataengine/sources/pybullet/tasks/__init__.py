@@ -11,3 +11,5 @@ from .tools import SweepToDustpan, WaterPlants
 _ALL: list[type[Task]] = [PickAndPlace, StackBlocks, PutInHolder, TakeOffScale, OpenJar, LidOff,
                           OpenDrawer, OpenMicrowave, CloseBox, PushButton, SweepToDustpan, WaterPlants]
 TASKS: dict[str, type[Task]] = {cls.name: cls for cls in _ALL}
+# Tasks whose expert does not yet reach the success target stay out of the default task list.
+DEFAULT_TASKS: list[str] = [n for n, c in TASKS.items() if not getattr(c, "experimental", False)]

@@ -60,18 +60,20 @@ class SweepToDustpan(Task):
 
 class WaterPlants(Task):
     name = "water_plants"
-    description = "Pick up the watering cup and pour its water over the plant pot."
+    description = ("Pick up the watering cup and pour its water over the plant pot "
+                   "(experimental: the expert's tilt is not yet reliable; not in the default list).")
+    experimental = True
     instructions = ("water the plant", "pour the water into the plant pot", "water the plants",
                     "pour the cup over the plant")
-    TILT = 2.0   # radians about world x
+    TILT = 1.9   # radians about world -y: the mouth turns towards -x (the pot, nearer the robot)
 
     def build(self):
         self.inner, self.h = 0.024, 0.07
-        xy = self.place(0.05, (0.0, 0.15), (0.05, 0.2))
+        xy = self.place(0.05, (-0.1, -0.04), (-0.12, 0.12))
         self.cup = self.scene.compound("cup", open_box_parts(self.inner, self.inner, self.h, 0.006),
                                        (*xy, 0), self.colour((0.2, 0.4, 0.85, 1)), mass=0.15)
         self.pot_inner, self.pot_h = 0.07, 0.05
-        self.pot_xy = self.place(0.09, (0.0, 0.15), (-0.2, -0.08))
+        self.pot_xy = self.place(0.09, (0.1, 0.16), (-0.12, 0.12))
         self.pot = self.scene.compound("plant_pot", open_box_parts(self.pot_inner, self.pot_inner, self.pot_h, 0.008),
                                        (*self.pot_xy, 0), self.colour((0.55, 0.3, 0.2, 1)))
         self.water = []
@@ -83,18 +85,18 @@ class WaterPlants(Task):
 
     def expert(self, run):
         c = self.pos(self.cup)
-        grasp = c + np.array([0, -self.inner - 0.003, self.h - 0.012])
-        skills.pick(run, grasp, 0.0, lift=0.2)
+        grasp = c + np.array([self.inner + 0.003, 0, self.h - 0.012])
+        skills.pick(run, grasp, np.pi / 2, lift=0.2)
         # where the cup's mouth sits in the hand frame, to put the mouth over the pot when tilted
         ee_pos, ee_orn = run.robot.ee_pose()
         mouth_in_ee = Rotation.from_quat(ee_orn).inv().apply(self.pos(self.cup) + [0, 0, self.h] - ee_pos)
-        tilted = Rotation.from_rotvec([self.TILT, 0, 0]) * Rotation.from_quat(top_down(0.0))
+        tilted = Rotation.from_rotvec([0, self.TILT, 0]) * Rotation.from_quat(top_down(np.pi / 2))
         over = np.array([*self.pot_xy, self.pot_h + 0.1])
         start = over - tilted.apply(mouth_in_ee)
-        run.move(start + [0, 0.05, 0.05], speed=0.3)
+        run.move(start + [-0.05, 0, 0.05], speed=0.3)
         run.move(start, tilted.as_quat(), speed=0.2, ang_speed=1.5)
         run.hold(90)
-        run.move(start + [0, 0.05, 0.05], top_down(0.0), speed=0.2, ang_speed=1.5)
+        run.move(start + [-0.05, 0, 0.05], top_down(np.pi / 2), speed=0.2, ang_speed=1.5)
 
     def poured(self) -> int:
         n = 0
