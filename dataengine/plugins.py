@@ -15,6 +15,9 @@ from .errors import InputError
 BUILTIN_SOURCES = {
     "procedural": "dataengine.sources.procedural:ProceduralSource",
     "pybullet": "dataengine.sources.pybullet:PyBulletSource",
+    "video": "dataengine.sources.video:VideoSource",
+    "frame_folder": "dataengine.sources.frame_folder:FrameFolderSource",
+    "mcap": "dataengine.sources.mcap_log:McapSource",
 }
 BUILTIN_ANNOTATORS = {
     "normals_from_depth": "dataengine.annotators.normals_from_depth:NormalsFromDepth",
