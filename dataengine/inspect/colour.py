@@ -27,3 +27,13 @@ def flow_to_rgb(flow: np.ndarray, max_magnitude: float | None = None) -> np.ndar
     sat = np.clip(mag / scale, 0, 1) if scale > 0 else np.zeros_like(mag)
     hsv = np.stack([ang / 2.0, sat * 255.0, np.full_like(mag, 255.0)], axis=-1).astype(np.uint8)
     return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
+
+
+def png_bytes(img: np.ndarray) -> bytes:
+    """One RGB ([H,W,3]) or single-channel 8/16-bit image as PNG bytes (zlib level 1: fast)."""
+    if img.ndim == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(img), [cv2.IMWRITE_PNG_COMPRESSION, 1])
+    if not ok:
+        raise ValueError(f"PNG encoding failed for an image of shape {img.shape}")
+    return buf.tobytes()

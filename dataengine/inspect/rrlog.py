@@ -9,12 +9,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import cv2
 import numpy as np
 import rerun as rr
 
 from . import layout
-from .colour import flow_to_rgb, normals_to_rgb
+from .colour import flow_to_rgb, normals_to_rgb, png_bytes
 from .depth import depth_png_meter, viewer_depth
 from .points import MAX_POINTS, world_points
 from .views import ClipView, RobotView, views_from_episode, views_from_sample
@@ -43,17 +42,8 @@ def _set_time(rec: rr.RecordingStream, i: int, fps: float) -> None:
     rec.set_time("time", duration=i / fps)
 
 
-def _png(img: np.ndarray) -> bytes:
-    if img.ndim == 3:
-        img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
-    ok, buf = cv2.imencode(".png", np.ascontiguousarray(img), [cv2.IMWRITE_PNG_COMPRESSION, 1])
-    if not ok:
-        raise ValueError(f"PNG encoding failed for an image of shape {img.shape}")
-    return buf.tobytes()
-
-
 def _encoded(img: np.ndarray) -> rr.EncodedImage:
-    return rr.EncodedImage(contents=_png(img), media_type="image/png")
+    return rr.EncodedImage(contents=png_bytes(img), media_type="image/png")
 
 
 def log_robot(rec: rr.RecordingStream, robot: RobotView) -> None:
@@ -125,4 +115,4 @@ def _depth_image(z: np.ndarray):
     if meter is None:
         return rr.DepthImage(z, meter=1.0)
     q = np.round(z * meter).astype(np.uint16)
-    return rr.EncodedDepthImage(_png(q), media_type="image/png", meter=meter)
+    return rr.EncodedDepthImage(png_bytes(q), media_type="image/png", meter=meter)
