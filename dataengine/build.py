@@ -9,13 +9,13 @@ at any moment and rerun ends with exactly the samples of a clean build.
 from __future__ import annotations
 
 import fcntl
-import shutil
 import sys
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+import yaml
 from tqdm import tqdm
 
 from .errors import InputError
@@ -24,7 +24,7 @@ from .manifest import MANIFEST, build_manifest, write_manifest
 from .pipeline import PROGRESS_DIR, SHARD_DIR, TaskResult, load_record
 from .plan import Task, plan_tasks
 from .recipe import Recipe, load_recipe
-from .shards import atomic_write_bytes
+from .store import make_store
 from .sources import make_source
 
 RECIPE_FILE = "recipe.yaml"
@@ -32,7 +32,7 @@ RECIPE_FILE = "recipe.yaml"
 
 @dataclass
 class BuildSummary:
-    root: Path
+    root: str
     samples: int
     shards: int
     bytes: int
@@ -65,50 +65,51 @@ def episode_counts(recipe: Recipe) -> dict[str, int]:
     return counts
 
 
-def prepare_output(recipe: Recipe, root: Path, overwrite: bool) -> None:
-    """Create the output folder or check that it holds an unfinished build of the same recipe."""
-    stored = root / RECIPE_FILE
-    if overwrite and root.exists():
-        shutil.rmtree(root)
-    if stored.exists():
+def prepare_output(recipe: Recipe, store, overwrite: bool) -> None:
+    """Create the output or check that it holds an unfinished build of the same recipe."""
+    if overwrite:
+        store.remove_all()
+    stored = store.read_bytes(RECIPE_FILE)
+    if stored is not None:
         from .recipe import parse_recipe
-        import yaml
 
-        old = parse_recipe(yaml.safe_load(stored.read_text()), str(stored))
+        old = parse_recipe(yaml.safe_load(stored), store.join(RECIPE_FILE))
         if old.content_hash() != recipe.content_hash():
-            raise InputError(f"{root}: holds a build of a different recipe (hash {old.content_hash()}, "
-                             f"this one {recipe.content_hash()}); use another --out or --overwrite")
-    elif root.exists() and any(root.iterdir()):
-        raise InputError(f"{root}: exists and is not a dataengine build folder; choose another --out")
-    (root / SHARD_DIR).mkdir(parents=True, exist_ok=True)
-    (root / PROGRESS_DIR).mkdir(exist_ok=True)
-    atomic_write_bytes(stored, recipe.to_yaml().encode())
+            raise InputError(f"{store.url}: holds a build of a different recipe (hash "
+                             f"{old.content_hash()}, this one {recipe.content_hash()}); use another "
+                             f"--out or --overwrite")
+    elif store.exists():
+        raise InputError(f"{store.url}: exists and is not a dataengine build folder; choose another --out")
+    store.write_atomic(RECIPE_FILE, recipe.to_yaml().encode())
 
 
-def finished_results(root: Path, tasks: list[Task]) -> dict[str, TaskResult]:
+def finished_results(store, tasks: list[Task]) -> dict[str, TaskResult]:
     """Records of finished tasks; everything unfinished tasks left behind is removed."""
     done = {}
     for task in tasks:
-        rec = load_record(root, task.task_id)
-        if rec is not None and all((root / s["path"]).is_file() and
-                                   (root / s["path"]).stat().st_size == s["bytes"] for s in rec.shards):
+        rec = load_record(store, task.task_id)
+        if rec is not None and all(store.size(s["path"]) == s["bytes"] for s in rec.shards):
             done[task.task_id] = rec
-    for leftover in (root / SHARD_DIR).iterdir():
-        task_id = leftover.name.lstrip(".").rsplit("-", 1)[0]
-        if leftover.name.startswith(".") or task_id not in done:
-            leftover.unlink()
-    for leftover in (root / PROGRESS_DIR).iterdir():
-        if leftover.name.startswith("."):
-            leftover.unlink()
+    for name in store.listdir(SHARD_DIR):
+        task_id = name.lstrip(".").rsplit("-", 1)[0]
+        if name.startswith(".") or task_id not in done:
+            store.delete(f"{SHARD_DIR}/{name}")
+    for name in store.listdir(PROGRESS_DIR):
+        if name.startswith("."):
+            store.delete(f"{PROGRESS_DIR}/{name}")
     return done
 
 
 @contextmanager
-def build_lock(root: Path):
-    """One build per output folder at a time (an advisory lock the OS drops if we are killed)."""
+def build_lock(store):
+    """One build per local output folder at a time (an advisory lock the OS drops if we are
+    killed). Remote stores cannot be locked this way: run one build per remote output."""
+    if store.remote:
+        yield
+        return
+    root = store.root
     root.parent.mkdir(parents=True, exist_ok=True)
-    lock_path = root.parent / f".{root.name}.lock"
-    with open(lock_path, "w") as f:
+    with open(root.parent / f".{root.name}.lock", "w") as f:
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -118,36 +119,35 @@ def build_lock(root: Path):
 
 def build(recipe: Recipe, out: str | Path | None = None, overwrite: bool = False,
           progress: bool = True) -> BuildSummary:
-    """Build (or resume building) `recipe` into `out` (default ./data/<recipe name>)."""
-    root = Path(out if out is not None else Path("data") / recipe.name).resolve()
+    """Build (or resume building) `recipe` into `out` (a folder or an fsspec URL such as
+    s3://bucket/prefix; default ./data/<recipe name>)."""
+    store = make_store(out if out is not None else Path("data") / recipe.name)
     counts = episode_counts(recipe)  # before anything is written: a bad source fails here
     tasks = plan_tasks(recipe, counts)
-    with build_lock(root):
-        prepare_output(recipe, root, overwrite)
-        return _run(recipe, root, tasks, progress)
+    with build_lock(store):
+        prepare_output(recipe, store, overwrite)
+        return _run(recipe, store, tasks, progress)
 
 
-def _run(recipe: Recipe, root: Path, tasks: list[Task], progress: bool) -> BuildSummary:
+def _run(recipe: Recipe, store, tasks: list[Task], progress: bool) -> BuildSummary:
     t0 = time.time()
-    (root / MANIFEST).unlink(missing_ok=True)  # a manifest means "complete"; this build is not, yet
-    results = finished_results(root, tasks)
+    store.delete(MANIFEST)  # a manifest means "complete"; this build is not, yet
+    results = finished_results(store, tasks)
     pending = [t for t in tasks if t.task_id not in results]
     skipped = len(results)
-    total_units = sum(len(t.units) for t in tasks)
-    bar = tqdm(total=total_units, initial=sum(len(t.units) for t in tasks if t.task_id in results),
-               unit="ep", desc=f"build {recipe.name}", disable=not progress, file=sys.stderr,
-               dynamic_ncols=True)
-    by_id = {t.task_id: t for t in tasks}
+    units_of = {t.task_id: len(t.units) for t in tasks}
+    bar = tqdm(total=sum(units_of.values()), initial=sum(units_of[t] for t in results), unit="ep",
+               desc=f"build {recipe.name}", disable=not progress, file=sys.stderr, dynamic_ncols=True)
     with bar:
-        for result in make_executor(recipe.executor).run(recipe, pending, str(root)):
+        for result in make_executor(recipe.executor).run(recipe, pending, store.url):
             results[result.task_id] = result
-            bar.update(len(by_id[result.task_id].units))
+            bar.update(units_of[result.task_id])
             bar.set_postfix(failed=sum(len(r.failures) for r in results.values()))
             _check_failure_budget(recipe, results)
     manifest = build_manifest(recipe, results.values(), time.time() - t0)
-    write_manifest(root, manifest)
+    write_manifest(store, manifest)
     tot = manifest["totals"]
-    return BuildSummary(root, tot["samples"], tot["shards"], tot["bytes"], tot["episodes"],
+    return BuildSummary(store.url, tot["samples"], tot["shards"], tot["bytes"], tot["episodes"],
                         tot["failed_episodes"], tot["failed_attempts"], len(pending), skipped,
                         time.time() - t0)
 

@@ -40,12 +40,12 @@ def _verify(args) -> int:
 def _info(args) -> int:
     from .manifest import read_manifest
 
-    root, m = read_manifest(args.dataset)
+    store, m = read_manifest(args.dataset)
     if args.json:
         print(json.dumps({k: v for k, v in m.items() if k != "shards"}, indent=1))
         return 0
     t = m["totals"]
-    print(f"{root}\n  recipe {m['recipe']} (hash {m['recipe_hash']}, seed {m['seed']}), "
+    print(f"{store.url}\n  recipe {m['recipe']} (hash {m['recipe_hash']}, seed {m['seed']}), "
           f"format {m['format_version']}, built {m['created']}")
     print(f"  {t['samples']} samples, {t['episodes']} episodes, {t['frames']} frames, "
           f"{t['shards']} shards, {t['bytes'] / 1e6:.1f} MB; failed episodes {t['failed_episodes']}")

@@ -52,9 +52,9 @@ def resolve_shards(source, split: str | Sequence[str] | None = None) -> list[Sha
     else:
         text = str(source)
         is_url = "://" in text or text.startswith("pipe:")
-        if not is_url and (Path(text).is_dir() or text.endswith(".json")):
-            root, manifest = read_manifest(text)
-            refs = [ShardRef(str(root / s["path"]), s["samples"], s.get("split")) for s in manifest["shards"]]
+        if text.endswith(".json") or (not is_url and Path(text).is_dir()) or _is_remote_dataset(text):
+            store, manifest = read_manifest(text)
+            refs = [ShardRef(store.join(s["path"]), s["samples"], s.get("split")) for s in manifest["shards"]]
         elif "{" in text:
             import braceexpand
 
@@ -71,6 +71,13 @@ def resolve_shards(source, split: str | Sequence[str] | None = None) -> list[Sha
             raise InputError("split= needs a dataset folder or manifest (bare shard URLs carry no split)")
         refs = [r for r in refs if r.split in wanted]
     return refs
+
+
+def _is_remote_dataset(text: str) -> bool:
+    """An fsspec URL (s3://, gs://, ...) that is not a shard or pattern: a dataset root."""
+    scheme = text.split("://", 1)[0] if "://" in text else ""
+    return bool(scheme) and scheme not in ("http", "https", "pipe") and not text.endswith(".tar") \
+        and "{" not in text
 
 
 def partition(refs: list[ShardRef], part: int, parts: int) -> list[tuple[ShardRef, int, int | None]]:

@@ -17,7 +17,6 @@ from typing import Any, Iterable
 
 from .errors import InputError
 from .format import FORMAT_VERSION
-from .shards import atomic_write_bytes
 from .stats import merge_depth, summarise_depth
 
 MANIFEST = "manifest.json"
@@ -68,20 +67,28 @@ def build_manifest(recipe, results: Iterable, seconds: float) -> dict[str, Any]:
     }
 
 
-def write_manifest(root: Path, manifest: dict) -> None:
-    atomic_write_bytes(Path(root) / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True).encode())
+def write_manifest(store, manifest: dict) -> None:
+    store.write_atomic(MANIFEST, json.dumps(manifest, indent=1, sort_keys=True).encode())
 
 
-def read_manifest(path: str | Path) -> tuple[Path, dict]:
-    """(dataset root, manifest) from a dataset folder or a manifest.json path."""
-    path = Path(path)
-    mpath = path / MANIFEST if path.is_dir() else path
+def read_manifest(location: str | Path):
+    """(store, manifest) from a dataset folder or URL, or the path/URL of its manifest.json."""
+    from .store import make_store
+
+    text = str(location).rstrip("/")
+    root = text[: -len(MANIFEST) - 1] if text.endswith("/" + MANIFEST) or text == MANIFEST else text
+    store = make_store(root or ".")
+    where = store.join(MANIFEST)
     try:
-        manifest = json.loads(mpath.read_text())
+        data = store.read_bytes(MANIFEST)
     except OSError as exc:
-        raise InputError(f"{mpath}: cannot read manifest ({exc.strerror}); is this a built dataset?") from exc
+        raise InputError(f"{where}: cannot read manifest ({exc})") from exc
+    if data is None:
+        raise InputError(f"{where}: no manifest; is this a built dataset (is the build finished)?")
+    try:
+        manifest = json.loads(data)
     except ValueError as exc:
-        raise InputError(f"{mpath}: manifest is not valid JSON ({exc})") from exc
+        raise InputError(f"{where}: manifest is not valid JSON ({exc})") from exc
     if not isinstance(manifest, dict) or "shards" not in manifest:
-        raise InputError(f"{mpath}: manifest has no 'shards' list")
-    return mpath.parent, manifest
+        raise InputError(f"{where}: manifest has no 'shards' list")
+    return store, manifest

@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import traceback
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any, Iterable, Iterator
 
 from . import __version__
@@ -25,7 +24,7 @@ from .errors import BuildError, DataEngineError, InputError
 from .format import Encoding, encode_clip
 from .plan import Task, Unit
 from .recipe import Recipe
-from .shards import ShardWriter, atomic_write_bytes
+from .shards import ShardWriter
 from .sources import make_source
 from .stats import depth_stats, merge_depth
 
@@ -36,7 +35,7 @@ PROGRESS_DIR = "_progress"
 @dataclass
 class TaskContext:
     task: Task
-    root: Path
+    store: Any                                    # dataengine.store.LocalStore | FsspecStore
     on_error: str                                 # "stop" | "skip"
     failures: list[dict] = field(default_factory=list)
     counters: dict[str, int] = field(default_factory=dict)
@@ -146,7 +145,10 @@ class WriteShards:
         self.max_samples, self.max_bytes = max_samples, max_bytes
 
     def run(self, batches: Iterable[list[dict]], ctx: TaskContext) -> Iterator:
-        writer = ShardWriter(ctx.root, SHARD_DIR, ctx.task.task_id, self.max_samples, self.max_bytes)
+        store = ctx.store
+        publish = store.publish_file if store.remote else None
+        writer = ShardWriter(store.staging_dir(SHARD_DIR), SHARD_DIR, ctx.task.task_id,
+                             self.max_samples, self.max_bytes, publish)
         try:
             for samples in batches:
                 for sample in samples:
@@ -182,27 +184,28 @@ class TaskResult:
     complete: bool = True   # False: the executor gave up on the task; it has no record, a rerun redoes it
 
 
-def record_path(root: Path, task_id: str) -> Path:
-    return Path(root) / PROGRESS_DIR / f"{task_id}.json"
+def record_rel(task_id: str) -> str:
+    return f"{PROGRESS_DIR}/{task_id}.json"
 
 
-def run_task(recipe: Recipe, task: Task, root: str | Path) -> TaskResult:
+def run_task(recipe: Recipe, task: Task, root: str) -> TaskResult:
     """Run the pipeline over one task and leave its completion record. Pure in (recipe, task)."""
-    ctx = TaskContext(task, Path(root), recipe.on_error)
+    from .store import make_store
+
+    ctx = TaskContext(task, make_store(root), recipe.on_error)
     items: Iterable = iter(task.units)
     for step in build_steps(recipe):
         items = step.run(items, ctx)
     shards = [asdict(rec) for rec in items]
     result = TaskResult(task.task_id, shards, ctx.failures, ctx.counters, ctx.depth)
     # The record is written last: it is what makes the task's shards count as finished.
-    atomic_write_bytes(record_path(root, task.task_id),
-                       json.dumps(asdict(result), sort_keys=True).encode())
+    ctx.store.write_atomic(record_rel(task.task_id), json.dumps(asdict(result), sort_keys=True).encode())
     return result
 
 
-def load_record(root: Path, task_id: str) -> TaskResult | None:
+def load_record(store, task_id: str) -> TaskResult | None:
     try:
-        data = json.loads(record_path(root, task_id).read_text())
+        data = json.loads(store.read_bytes(record_rel(task_id)) or b"")
         return TaskResult(**data)
     except (OSError, ValueError, TypeError):
         return None

@@ -108,9 +108,13 @@ class ShardWriter:
     Deterministic bytes: members sorted by name, mtime 0, fixed user/group/mode.
     """
 
-    def __init__(self, root: Path, rel_dir: str, prefix: str, max_samples: int, max_bytes: int):
-        self.root, self.rel_dir, self.prefix = Path(root), rel_dir, prefix
+    def __init__(self, stage_dir: Path, rel_dir: str, prefix: str, max_samples: int, max_bytes: int,
+                 publish=None):
+        # Shards are written in `stage_dir`; `publish(local_path, rel_path)` then moves each closed
+        # shard to its final place (None: stage_dir is the final place).
+        self.stage_dir, self.rel_dir, self.prefix = Path(stage_dir), rel_dir, prefix
         self.max_samples, self.max_bytes = max_samples, max_bytes
+        self.publish = publish
         self.records: list[ShardRecord] = []
         self._open = None
 
@@ -130,7 +134,7 @@ class ShardWriter:
 
     def _start(self) -> None:
         name = f"{self.prefix}-{len(self.records):03d}.tar"
-        final = self.root / self.rel_dir / name
+        final = self.stage_dir / name
         tmp = temp_name(final)
         f = open(tmp, "wb")
         hf = _HashingFile(f)
@@ -148,8 +152,10 @@ class ShardWriter:
         o["f"].close()
         os.replace(o["tmp"], o["final"])
         fsync_dir(o["final"].parent)
-        rec = ShardRecord(f"{self.rel_dir}/{o['name']}", len(o["keys"]), o["hf"].size,
-                          o["hf"].sha.hexdigest(), o["keys"])
+        rel = f"{self.rel_dir}/{o['name']}"
+        if self.publish is not None:
+            self.publish(o["final"], rel)
+        rec = ShardRecord(rel, len(o["keys"]), o["hf"].size, o["hf"].sha.hexdigest(), o["keys"])
         self.records.append(rec)
         return rec
 
@@ -162,10 +168,16 @@ class ShardWriter:
 
 
 def open_stream(url: str):
-    """A binary stream for a local path, file://, http(s):// or pipe: URL (webdataset's gopen)."""
-    import webdataset as wds  # imports torch: keep it out of build workers
-
+    """A binary stream for a local path, file://, http(s):// or pipe: URL (webdataset's gopen),
+    or any other fsspec URL (s3://, gs://, ...)."""
+    scheme = url.split("://", 1)[0] if "://" in url else ""
     try:
+        if scheme and scheme not in ("http", "https", "file"):
+            import fsspec
+
+            return fsspec.open(url, "rb").open()
+        import webdataset as wds  # imports torch: keep it out of build workers
+
         return wds.gopen(url, "rb")
     except Exception as exc:  # gopen raises plain Exceptions for unknown schemes and failing pipes
         raise ShardError(f"{url}: cannot open shard ({exc})") from exc

@@ -11,7 +11,7 @@ import numpy as np
 from .errors import FormatError, ShardError
 from .format import decode_sample
 from .manifest import read_manifest
-from .shards import iter_tar_samples
+from .shards import iter_tar_samples, open_stream
 
 
 @dataclass
@@ -25,11 +25,14 @@ class VerifyReport:
         return not self.problems
 
 
-def sha256_file(path: Path) -> str:
+def sha256_url(url: str) -> str:
     h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
+    stream = open_stream(url)
+    try:
+        for block in iter(lambda: stream.read(1 << 20), b""):
             h.update(block)
+    finally:
+        stream.close()
     return h.hexdigest()
 
 
@@ -61,18 +64,18 @@ def check_sample(dec: dict, where: str) -> list[str]:
 
 
 def verify_dataset(path: str | Path, progress: bool = False) -> VerifyReport:
-    root, manifest = read_manifest(path)
+    store, manifest = read_manifest(path)
     report = VerifyReport()
     seen: set[str] = set()
     from tqdm import tqdm
 
     for entry in tqdm(manifest["shards"], unit="shard", disable=not progress, desc="verify"):
         report.shards += 1
-        shard = root / entry["path"]
-        if not shard.is_file():
+        shard = store.join(entry["path"])
+        if store.size(entry["path"]) is None:
             report.problems.append(f"{entry['path']}: missing")
             continue
-        if sha256_file(shard) != entry["sha256"]:
+        if sha256_url(shard) != entry["sha256"]:
             report.problems.append(f"{entry['path']}: sha256 differs from the manifest")
         keys = []
         try:
