@@ -1,0 +1,103 @@
+"""Normal integration on the nine DiLiGenT objects (and a full 480x640 frame): MADE (mm) and seconds.
+
+    python benchmarks/normal_integration.py [--json PATH] [--k 2] [--no-baseline] [--no-full-frame]
+
+"objects" holds ours (multigrid-preconditioned BiNI); "baseline" the same energy solved the plain way
+(Jacobi-preconditioned CG, rtol 1e-3: the reference implementation's solver) in this process;
+"reference" the README figures of the reference implementation.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # BLAS threads thrash on a shared 2-core machine
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from world_model.metrics import made  # noqa: E402
+from world_model.reconstruct.bini import bini  # noqa: E402
+from world_model.reconstruct.diligent import OBJECTS, load_object  # noqa: E402
+from world_model.reconstruct.synthetic import procedural_clip  # noqa: E402
+
+REFERENCE = {"bear": 0.334, "buddha": 1.098, "cat": 0.074, "cow": 0.058, "goblet": 9.018,
+             "harvest": 1.838, "pot1": 0.635, "pot2": 0.220, "reading": 0.257}
+REFERENCE_SECONDS = {"all_nine": 25.5, "full_frame_480x640": 167.0}
+BASELINE = dict(preconditioner="jacobi", cg_rtol=1e-3, cg_maxiter=5000, prox=0.0)
+
+
+def run_objects(k: float, **solver) -> dict:
+    out = {}
+    for name in OBJECTS:
+        ob = load_object(name)
+        t0 = time.perf_counter()
+        res = bini(ob.normal, ob.mask, ob.K, k=k, **solver)
+        out[name] = {"made_mm": made(res.depth, ob.depth_gt, ob.mask),
+                     "seconds": time.perf_counter() - t0, "iterations": res.iterations}
+    return out
+
+
+def run_full_frame(k: float) -> dict:
+    """A 480x640 procedural frame, every pixel integrated (no mask): the table, the spheres, and the
+    background beyond the table given a fronto-parallel normal (its depth is unknown, not scored)."""
+    clip = procedural_clip(frames=2, height=480, width=640, seed=0, camera="front")
+    normal, depth = clip.normal[0].copy(), clip.depth[0]
+    normal[depth <= 0] = (0.0, 0.0, -1.0)
+    t0 = time.perf_counter()
+    res = bini(normal, np.ones(depth.shape, bool), clip.K, k=k)
+    sec = time.perf_counter() - t0
+    ok = depth > 0
+    table = clip.segmentation[0] == 1
+    return {"seconds": sec, "iterations": res.iterations,
+            "made_table_mm": 1000 * made(res.depth, depth, table), "pixels": int(depth.size),
+            "valid_pixels": int(ok.sum())}
+
+
+def table(rows: dict, base: dict | None) -> str:
+    lines = [f"{'object':10s} {'ours mm':>9s} {'ours s':>7s} {'base mm':>9s} {'base s':>7s} {'ref mm':>7s}"]
+    for name, r in rows.items():
+        b = base[name] if base else {"made_mm": float("nan"), "seconds": float("nan")}
+        lines.append(f"{name:10s} {r['made_mm']:9.3f} {r['seconds']:7.2f} {b['made_mm']:9.3f} "
+                     f"{b['seconds']:7.2f} {REFERENCE[name]:7.3f}")
+    mean = lambda d, key: np.mean([v[key] for v in d.values()])  # noqa: E731
+    tot = lambda d: sum(v["seconds"] for v in d.values())  # noqa: E731
+    lines.append(f"{'mean/total':10s} {mean(rows, 'made_mm'):9.3f} {tot(rows):7.2f} "
+                 f"{mean(base, 'made_mm') if base else float('nan'):9.3f} "
+                 f"{tot(base) if base else float('nan'):7.2f} {np.mean(list(REFERENCE.values())):7.3f}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--k", type=float, default=2.0)
+    ap.add_argument("--no-baseline", action="store_true")
+    ap.add_argument("--no-full-frame", action="store_true")
+    args = ap.parse_args(argv)
+    ours = run_objects(args.k)
+    base = None if args.no_baseline else run_objects(args.k, **BASELINE)
+    print(table(ours, base))
+    report = {"objects": ours, "reference": {"objects": {k: {"made_mm": v} for k, v in REFERENCE.items()},
+                                              "seconds": REFERENCE_SECONDS}, "k": args.k}
+    if base:
+        report["baseline"] = {"objects": base, "solver": BASELINE}
+    if not args.no_full_frame:
+        report["full_frame"] = run_full_frame(args.k)
+        f = report["full_frame"]
+        print(f"full 480x640 frame, no mask: {f['seconds']:.2f} s, {f['iterations']} IRLS iterations, "
+              f"table MADE {f['made_table_mm']:.2f} mm (reference implementation: 167 s)")
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,104 @@
+"""4D reconstruction ablation on synthetic clips with ground truth (the paper's loss ablation).
+
+    python benchmarks/reconstruct_4d.py [--json PATH] [--size 96] [--frames 8] [--clips 3] [--no-timing]
+
+Depth and normals are corrupted like generated videos (per-frame scale/shift flicker, blur, noise),
+then reconstructed with: raw depth, per-frame integration only, + consistency, + regularisation.
+Reports AbsRel, delta1 (absolute, no alignment), normal errors of the depth-derived normals, Chamfer L1
+(mm) against the ground-truth point cloud, and temporal flicker (std over frames of the median
+log-depth error on background pixels). Timing: seconds per frame at 256x256 and 480x640.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from dataengine.geometry import depth_to_normals  # noqa: E402
+from world_model import metrics as M  # noqa: E402
+from world_model.reconstruct.pointcloud import frame_points  # noqa: E402
+from world_model.reconstruct.synthetic import corrupt, procedural_clip  # noqa: E402
+from world_model.reconstruct.temporal import reconstruct_clip  # noqa: E402
+
+VARIANTS = {"integration": dict(use_consistency=False, use_regularisation=False),
+            "+consistency": dict(use_consistency=True, use_regularisation=False),
+            "+regularisation": dict(use_consistency=True, use_regularisation=True)}
+
+
+def evaluate(clip, D) -> dict:
+    ok = clip.depth > 0
+    T = len(D)
+    ar = [M.abs_rel(D[t], clip.depth[t], ok[t]) for t in range(T)]
+    d1 = [M.delta1(D[t], clip.depth[t], ok[t]) for t in range(T)]
+    nm = [M.normal_metrics(depth_to_normals(D[t].astype(np.float32), clip.K), clip.normal[t], ok[t])
+          for t in range(T)]
+    ch = [M.chamfer_l1(frame_points(D[t], clip.K, clip.T_world_cam[t], clip.rgb[t])[0],
+                       frame_points(clip.depth[t], clip.K, clip.T_world_cam[t], clip.rgb[t])[0])
+          for t in range(T)]
+    bg = ok & (clip.segmentation != 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        med = [np.median(np.log(D[t][bg[t]] / clip.depth[t][bg[t]])) for t in range(T)]
+    return {"abs_rel": float(np.mean(ar)), "delta1": float(np.mean(d1)),
+            "normal_mean_deg": float(np.mean([n["mean_deg"] for n in nm])),
+            "normal_pct_11_25": float(np.mean([n["pct_11_25"] for n in nm])),
+            "chamfer_l1_mm": 1000 * float(np.mean(ch)), "flicker": float(np.std(med))}
+
+
+def ablation(size, frames, clips, preset) -> dict:
+    rows = {k: [] for k in ["raw", *VARIANTS]}
+    for seed in range(clips):
+        clip = procedural_clip(frames=frames, height=size, width=size, seed=seed)
+        d, n = corrupt(clip.depth, clip.normal, seed=100 + seed)
+        rows["raw"].append(evaluate(clip, d))
+        for name, kw in VARIANTS.items():
+            res = reconstruct_clip(clip.rgb, d, n, clip.K, clip.T_world_cam, flow=clip.flow,
+                                   preset=preset, make_points=False, **kw)
+            rows[name].append(evaluate(clip, res.depth))
+    return {k: {m: float(np.mean([r[m] for r in v])) for m in v[0]} for k, v in rows.items()}
+
+
+def timing(size_hw, frames=3) -> dict:
+    clip = procedural_clip(frames=frames, height=size_hw[0], width=size_hw[1], seed=0)
+    d, n = corrupt(clip.depth, clip.normal, seed=0)
+    res = reconstruct_clip(clip.rgb, d, n, clip.K, clip.T_world_cam, flow=clip.flow, make_points=False)
+    return {"seconds_per_frame": float(np.mean(res.seconds_per_frame)),
+            "first_frame_s": res.seconds_per_frame[0], "iterations": res.iterations}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--size", type=int, default=96)
+    ap.add_argument("--frames", type=int, default=8)
+    ap.add_argument("--clips", type=int, default=3)
+    ap.add_argument("--preset", default="rlbench")
+    ap.add_argument("--no-timing", action="store_true")
+    args = ap.parse_args(argv)
+    res = ablation(args.size, args.frames, args.clips, args.preset)
+    keys = list(next(iter(res.values())))
+    print(f"{'variant':16s} " + " ".join(f"{k:>16s}" for k in keys))
+    for name, r in res.items():
+        print(f"{name:16s} " + " ".join(f"{r[k]:16.4f}" for k in keys))
+    report = {"ablation": res, "size": args.size, "frames": args.frames, "clips": args.clips,
+              "preset": args.preset}
+    if not args.no_timing:
+        report["timing"] = {f"{h}x{w}": timing((h, w)) for h, w in ((256, 256), (480, 640))}
+        for k, v in report["timing"].items():
+            print(f"time per frame at {k}: {v['seconds_per_frame']:.2f} s (IRLS its {v['iterations']})")
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
