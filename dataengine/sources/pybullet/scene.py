@@ -86,12 +86,14 @@ class Scene:
                                        physicsClientId=self.cid)
         return self._body(name, col, vis, pos, orn, mass, friction)
 
-    def urdf(self, name, path, pos, orn=(0, 0, 0, 1), fixed=True, per_link=True) -> int:
+    def urdf(self, name, path, pos, orn=(0, 0, 0, 1), fixed=True, per_link=True,
+             joint_friction=3.0) -> int:
         uid = p.loadURDF(path, pos, orn, useFixedBase=fixed, physicsClientId=self.cid)
-        # PyBullet motorises every joint of a loaded URDF by default, which acts as a brake: switch
-        # those motors off so parts move freely (resisted only by the URDF's damping and friction).
+        # PyBullet motorises every joint of a loaded URDF by default with a strong brake; keep a weak
+        # one as joint friction, so doors stay shut when bumped but open when pulled by a handle.
         for j in range(p.getNumJoints(uid, physicsClientId=self.cid)):
-            p.setJointMotorControl2(uid, j, p.VELOCITY_CONTROL, force=0, physicsClientId=self.cid)
+            p.setJointMotorControl2(uid, j, p.VELOCITY_CONTROL, targetVelocity=0, force=joint_friction,
+                                    physicsClientId=self.cid)
         return self.register(uid, name, per_link=per_link)
 
     def _body(self, name, col, vis, pos, orn, mass, friction) -> int:

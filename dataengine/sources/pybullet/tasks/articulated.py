@@ -81,7 +81,8 @@ class OpenMicrowave(_Articulated):
     def build(self):
         self.w, self.d, self.h = 0.28 * self.scale, 0.24, 0.18
         xy = self.place(0.19)
-        self.body = self.scene.urdf("microwave", urdfs.hinged_door(self.w, self.d, self.h), (*xy, 0))
+        self.body = self.scene.urdf("microwave", urdfs.hinged_door(self.w, self.d, self.h), (*xy, 0),
+                                    joint_friction=0.5)
         for link, rgba in ((-1, (0.85, 0.85, 0.85, 1)), (0, (0.2, 0.2, 0.22, 1))):
             p.changeVisualShape(self.body, link, rgbaColor=self.colour(rgba), physicsClientId=self.cid)
         self.handle_local = (-0.045, self.w - 0.03, self.h / 2 + 0.015)
