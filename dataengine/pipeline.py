@@ -91,18 +91,25 @@ class ReadEpisodes(EpisodeStep):
         return ep
 
 
+_ANNOTATORS: dict[str, Any] = {}  # per process: a model loads once per worker, not once per task
+
+
+def _annotator(type_name: str, params: dict):
+    key = json.dumps([type_name, params], sort_keys=True)
+    if key not in _ANNOTATORS:
+        _ANNOTATORS[key] = make_annotator(type_name, params)
+    return _ANNOTATORS[key]
+
+
 class Annotate(EpisodeStep):
     def __init__(self, type_name: str, params: dict, sources: list[str] | None):
         self.name = f"annotate:{type_name}"
         self.type_name, self.params, self.sources = type_name, params, sources
-        self._annotator = None
 
     def process(self, ep: Episode, ctx: TaskContext) -> Episode:
         if self.sources is not None and ep.source not in self.sources:
             return ep
-        if self._annotator is None:
-            self._annotator = make_annotator(self.type_name, self.params)
-        return self._annotator.annotate(ep)
+        return _annotator(self.type_name, self.params).annotate(ep)
 
 
 class CheckEpisodes(EpisodeStep):

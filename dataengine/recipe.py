@@ -74,6 +74,9 @@ class ExecutorConfig(_Strict):
     workers: int = Field(2, ge=0, description="worker processes (0: run in the calling process)")
     address: str | None = Field(None, description="Ray cluster address; None starts a local one")
     max_retries: int = Field(3, ge=0, description="Ray: retries of a task whose worker died")
+    actors: int = Field(0, ge=0, description="Ray: run tasks on this many long-lived actors, which "
+                        "keep estimator models loaded between tasks (0: plain Ray tasks)")
+    num_gpus: float = Field(0.0, ge=0, description="Ray: GPUs per task or actor (model-backed annotators)")
 
 
 class Recipe(_Strict):

@@ -38,6 +38,13 @@ def _ray_module(local: bool):
     return ray
 
 
+class TaskRunner:
+    """A Ray actor body: runs tasks in one long-lived process."""
+
+    def run(self, recipe: Recipe, task: Task, root: str) -> TaskResult:
+        return run_task(recipe, task, root)
+
+
 class RayExecutor:
     def __init__(self, cfg: ExecutorConfig):
         self.cfg = cfg
@@ -59,9 +66,8 @@ class RayExecutor:
             return
         ray, started = self._connect()
         try:
-            remote = ray.remote(num_cpus=1, max_retries=self.cfg.max_retries,
-                                retry_exceptions=False)(run_task)
-            pending = {remote.remote(recipe, t, root): t for t in tasks}
+            submit = self._actor_submitter(ray) if self.cfg.actors else self._task_submitter(ray)
+            pending = {submit(recipe, t, root): t for t in tasks}
             while pending:
                 done, _ = ray.wait(list(pending), num_returns=1)
                 for ref in done:
@@ -69,6 +75,21 @@ class RayExecutor:
         finally:
             if started:
                 ray.shutdown()
+
+    def _task_submitter(self, ray):
+        remote = ray.remote(num_cpus=1, num_gpus=self.cfg.num_gpus, max_retries=self.cfg.max_retries,
+                            retry_exceptions=False)(run_task)
+        return remote.remote
+
+    def _actor_submitter(self, ray):
+        """Round-robin over long-lived actors. Each actor process keeps the annotators (and their
+        models) it loaded, so a GPU model is loaded once per actor, not once per task. A crashed
+        actor is restarted and its in-flight tasks retried, up to max_retries times."""
+        cls = ray.remote(num_cpus=1, num_gpus=self.cfg.num_gpus, max_restarts=self.cfg.max_retries,
+                         max_task_retries=self.cfg.max_retries)(TaskRunner)
+        actors = [cls.remote() for _ in range(self.cfg.actors)]
+        counter = iter(range(1 << 62))
+        return lambda recipe, task, root: actors[next(counter) % len(actors)].run.remote(recipe, task, root)
 
     def _result(self, ray, ref, task: Task, recipe: Recipe) -> TaskResult:
         try:
@@ -79,7 +100,8 @@ class RayExecutor:
                 raise cause from None    # keeps its exit status (2 for bad input)
             raise BuildError(f"task {task.task_id}: {type(cause).__name__}: {cause}") from exc
         except (ray.exceptions.WorkerCrashedError, ray.exceptions.NodeDiedError,
-                ray.exceptions.OutOfMemoryError, ray.exceptions.TaskCancelledError) as exc:
+                ray.exceptions.OutOfMemoryError, ray.exceptions.TaskCancelledError,
+                ray.exceptions.RayActorError) as exc:
             message = (f"task {task.task_id}: worker failed {self.cfg.max_retries + 1} times "
                        f"({type(exc).__name__})")
             if recipe.on_error == "stop":

@@ -94,3 +94,16 @@ def test_worker_that_keeps_dying_is_reported_not_dropped(ray_cluster, tmp_path):
     assert summary.failed_episodes == 1 and summary.samples == 6
     assert manifest["failures"][0]["episode"] == "c-000001"
     assert not (tmp_path / "skip" / "_progress" / "train-00001.json").exists()   # a rerun redoes it
+
+
+def test_actor_pool_gives_the_same_samples_and_survives_a_crash(ray_cluster, tmp_path):
+    actors = {**RAY, "actors": 2}
+    build(parse_recipe(tiny_recipe(executor=actors, annotators=[{"type": "normals_from_depth"}])),
+          tmp_path / "actors", progress=False)
+    local_annotated = parse_recipe(tiny_recipe(annotators=[{"type": "normals_from_depth"}]))
+    build(local_annotated, tmp_path / "local_annotated", progress=False)
+    assert shards(tmp_path / "actors") == shards(tmp_path / "local_annotated")
+    recipe = _crash_recipe(tmp_path, always=False)
+    recipe = recipe.model_copy(update={"executor": recipe.executor.model_copy(update={"actors": 2})})
+    summary = build(recipe, tmp_path / "crash", progress=False)
+    assert (tmp_path / "crashed-1").exists() and summary.samples == 8
