@@ -15,6 +15,7 @@ from .errors import InputError
 BUILTIN_SOURCES = {
     "procedural": "dataengine.sources.procedural:ProceduralSource",
     "pybullet": "dataengine.sources.pybullet:PyBulletSource",
+    "lerobot": "dataengine.sources.lerobot:LeRobotSource",
     "video": "dataengine.sources.video:VideoSource",
     "frame_folder": "dataengine.sources.frame_folder:FrameFolderSource",
     "mcap": "dataengine.sources.mcap_log:McapSource",
