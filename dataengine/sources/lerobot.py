@@ -50,6 +50,7 @@ class LeRobotSource:
     def episodes_table(self) -> list[dict]:
         import pyarrow.parquet as pq
 
+        self.info  # a folder that is not LeRobot v3 fails here, with the clearer message
         files = sorted((Path(self.params.root) / "meta" / "episodes").glob("chunk-*/file-*.parquet"))
         if not files:
             raise InputError(f"{self.params.root}: no meta/episodes/chunk-*/file-*.parquet")
