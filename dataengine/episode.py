@@ -28,6 +28,8 @@ class CameraClip:
     segmentation: np.ndarray | None = None  # [T,H,W] int32 instance ids
     segmentation_labels: dict[int, str] = field(default_factory=dict)
     valid: np.ndarray | None = None    # [T,H,W] bool: pixels with trusted geometry
+    flow_backward: np.ndarray | None = None  # [T,H,W,2] float32, backward flow t -> t-1 (first = 0)
+    flow_valid: np.ndarray | None = None     # [T,H,W] bool: forward flow passes the fwd-bwd check
     provenance: dict[str, Any] = field(default_factory=dict)  # per-modality estimator identity
 
     @property
@@ -41,6 +43,7 @@ class CameraClip:
             "rgb": ((T, H, W, 3), np.uint8), "K": ((3, 3), None), "T_world_cam": ((T, 4, 4), None),
             "depth": ((T, H, W), None), "normal": ((T, H, W, 3), None), "flow": ((T, H, W, 2), None),
             "segmentation": ((T, H, W), None), "valid": ((T, H, W), None),
+            "flow_backward": ((T, H, W, 2), None), "flow_valid": ((T, H, W), None),
         }
         for name, (shape, dtype) in expect.items():
             arr = getattr(self, name)

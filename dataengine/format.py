@@ -8,6 +8,8 @@ Members of a sample with key KEY (a tar member is KEY.<member>):
   seg.png       16-bit instance ids, labels in meta
   valid.png     8-bit mask (only when it differs from depth validity)
   flow.npy      float32 [T,H,W,2] forward flow
+  flow_bwd.npy  float32 [T,H,W,2] backward flow (format 1.1, optional)
+  flow_valid.png    8-bit forward-backward consistency mask of the forward flow (1.1, optional)
 Readers ignore members they do not know (forward compatible) and refuse a newer major version.
 """
 
@@ -24,10 +26,10 @@ from . import codecs
 from .episode import CameraClip, Episode
 from .errors import FormatError
 
-FORMAT_VERSION = "1.0"
+FORMAT_VERSION = "1.1"  # 1.1: optional flow_bwd.npy and flow_valid.png members
 FORMAT_MAJOR = 1
 KEY_RE = re.compile(r"^[A-Za-z0-9_\-]+$")
-MODALITIES = ("rgb", "depth", "normal", "segmentation", "valid", "flow")
+MODALITIES = ("rgb", "depth", "normal", "segmentation", "valid", "flow", "flow_backward", "flow_valid")
 ACTION_CONVENTION = ("[x, y, z, rx, ry, rz, gripper]: target end-effector position (m, world frame) "
                      "and orientation (axis-angle, rad) for the next step; gripper 1 = closed")
 
@@ -78,6 +80,7 @@ def encode_clip(ep: Episode, cam: CameraClip, split: str, enc: Encoding,
         members["flow.npy"] = codecs.encode_npy(cam.flow.astype(np.float32))
         meta["members"]["flow"] = "flow.npy"
         meta["flow"] = {"unit": "px", "direction": "forward t->t+1, last frame zero"}
+    _add_flow_extras(members, meta, cam, enc)
     _add_robot(meta, ep)
     meta["provenance"] = {**provenance, "episode_seed": ep.seed,
                           "estimators": {k: v for k, v in sorted(cam.provenance.items())}}
@@ -117,6 +120,20 @@ def _add_normal(members, meta, cam: CameraClip, enc: Encoding) -> None:
         members["normal.png"] = codecs.encode_normal_png(cam.normal)
         meta["members"]["normal"] = "normal.png"
     meta["normal"] = {"frame": "camera_opencv", "facing": "camera", "encoding": enc.normal}
+
+
+def _add_flow_extras(members, meta, cam: CameraClip, enc: Encoding) -> None:
+    """Backward flow and the forward-backward consistency mask (added in format 1.1; readers of
+    1.0 ignore members they do not know)."""
+    if cam.flow_backward is not None:
+        members["flow_bwd.npy"] = codecs.encode_npy(cam.flow_backward.astype(np.float32))
+        meta["members"]["flow_backward"] = "flow_bwd.npy"
+        meta.setdefault("flow", {"unit": "px"})["backward"] = "t->t-1, first frame zero"
+    if cam.flow_valid is not None:
+        members["flow_valid.png"] = codecs.encode_png(cam.flow_valid.astype(np.uint8) * 255,
+                                                      enc.png_level)
+        meta["members"]["flow_valid"] = "flow_valid.png"
+        meta.setdefault("flow", {"unit": "px"})["valid"] = "forward flow passes the fwd-bwd check"
 
 
 def _add_robot(meta, ep: Episode) -> None:
@@ -200,6 +217,10 @@ def _decode_member(out, modality, data, name, meta, T) -> None:
         out["valid"] = codecs.decode_png(data, T, 1, np.uint8) > 0
     elif modality == "flow":
         out["flow"] = _checked_npy(data, T, 4, np.float32)
+    elif modality == "flow_backward":
+        out["flow_backward"] = _checked_npy(data, T, 4, np.float32)
+    elif modality == "flow_valid":
+        out["flow_valid"] = codecs.decode_png(data, T, 1, np.uint8) > 0
 
 
 def _checked_npy(data, T, ndim, dtype):

@@ -1,7 +1,8 @@
 """Registries of sources and annotators: built-ins plus third-party plug-ins from entry points.
 
-Plug-ins are found through the entry point groups `dataengine.sources` and `dataengine.annotators`
-and imported only when a recipe names them, so a broken or heavy plug-in costs nothing until used.
+Plug-ins are found through the entry point groups `dataengine.sources`, `dataengine.annotators` and
+`dataengine.{depth,normal,flow}_estimators` and imported only when a recipe names them, so a broken
+or heavy plug-in costs nothing until used.
 """
 
 from __future__ import annotations
@@ -22,9 +23,29 @@ BUILTIN_SOURCES = {
 }
 BUILTIN_ANNOTATORS = {
     "normals_from_depth": "dataengine.annotators.normals_from_depth:NormalsFromDepth",
+    "depth": "dataengine.annotators.estimated:DepthAnnotator",
+    "normals": "dataengine.annotators.estimated:NormalsAnnotator",
+    "flow": "dataengine.annotators.estimated:FlowAnnotator",
+}
+# Estimators (dataengine/estimators): one registry per family, run by the family annotators.
+BUILTIN_DEPTH_ESTIMATORS = {
+    "sensor": "dataengine.estimators.sensor_depth:SensorDepth",
+    "depth_anything": "dataengine.estimators.depth_anything:DepthAnything",
+    "marigold": "dataengine.estimators.marigold:MarigoldDepth",
+}
+BUILTIN_NORMAL_ESTIMATORS = {
+    "from_depth": "dataengine.estimators.normals_from_depth:NormalsFromMetricDepth",
+    "marigold": "dataengine.estimators.marigold:MarigoldNormals",
+}
+BUILTIN_FLOW_ESTIMATORS = {
+    "opencv_dis": "dataengine.estimators.flow_opencv:DISFlow",
+    "opencv_farneback": "dataengine.estimators.flow_opencv:FarnebackFlow",
 }
 GROUPS = {"source": ("dataengine.sources", BUILTIN_SOURCES),
-          "annotator": ("dataengine.annotators", BUILTIN_ANNOTATORS)}
+          "annotator": ("dataengine.annotators", BUILTIN_ANNOTATORS),
+          "depth_estimator": ("dataengine.depth_estimators", BUILTIN_DEPTH_ESTIMATORS),
+          "normal_estimator": ("dataengine.normal_estimators", BUILTIN_NORMAL_ESTIMATORS),
+          "flow_estimator": ("dataengine.flow_estimators", BUILTIN_FLOW_ESTIMATORS)}
 
 
 def _from_environment(kind: str) -> dict[str, str]:
