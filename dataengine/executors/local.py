@@ -4,12 +4,18 @@ simulator, video-decoder and thread state), or in the calling process when worke
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Iterator, Sequence
 
 from ..pipeline import TaskResult, run_task
 from ..plan import Task
 from ..recipe import Recipe
+
+
+def _set_environment(env: dict) -> None:
+    os.environ.clear()
+    os.environ.update(env)
 
 
 class LocalExecutor:
@@ -22,7 +28,10 @@ class LocalExecutor:
                 yield run_task(recipe, task, root)
             return
         ctx = mp.get_context("forkserver")
-        with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx) as pool:
+        # The forkserver keeps the environment it started with; workers get the caller's current one
+        # (credentials, DATAENGINE_PLUGINS, ... set after the first pool was made).
+        with ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx,
+                                 initializer=_set_environment, initargs=(dict(os.environ),)) as pool:
             pending = {pool.submit(run_task, recipe, t, root) for t in tasks}
             try:
                 while pending:

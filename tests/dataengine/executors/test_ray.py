@@ -24,14 +24,16 @@ def ray_cluster():
     """One local cluster for the module (start-up costs seconds); plug-ins visible to workers."""
     import os
 
-    os.environ["DATAENGINE_PLUGINS"] = "source:crash_once=tests.dataengine.crashing_source:CrashOnceSource"
-    os.environ["PYTHONPATH"] = f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"
+    mp = pytest.MonkeyPatch()
+    mp.setenv("DATAENGINE_PLUGINS", "source:crash_once=tests.dataengine.crashing_source:CrashOnceSource")
+    mp.setenv("PYTHONPATH", f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
     from dataengine.executors.ray import RayExecutor
     from dataengine.recipe import ExecutorConfig
 
     ray, _ = RayExecutor(ExecutorConfig(**RAY))._connect()
     yield ray
     ray.shutdown()
+    mp.undo()
 
 
 def shards(root):
