@@ -82,6 +82,12 @@ def _export(args) -> int:
     return 0
 
 
+def _annotate(args) -> int:
+    from .annotate import run_annotate
+
+    return run_annotate(args)
+
+
 def make_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dataengine", description="Build, check and stream RGB-DN datasets.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -103,6 +109,12 @@ def make_parser() -> argparse.ArgumentParser:
     i.add_argument("dataset")
     i.add_argument("--json", action="store_true")
     i.set_defaults(func=_info)
+    a = sub.add_parser("annotate", help="build a dataset straight from videos, frame folders and "
+                       "MCAP logs (no recipe)")
+    from .annotate import add_arguments as _annotate_arguments
+
+    _annotate_arguments(a)
+    a.set_defaults(func=_annotate)
     t = sub.add_parser("tasks", help="list the PyBullet tasks")
     t.set_defaults(func=_tasks)
     n = sub.add_parser("inspect", help="log samples (or a recipe's first episode) to rerun")
