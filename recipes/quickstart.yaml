@@ -1,29 +1,29 @@
-# Quickstart: a small RGB-DN dataset in well under 2 minutes on 2 cores.
+# Quickstart: a small synthetic RGB-DN robot dataset, under 2 minutes on 2 cores.
 #   dataengine build recipes/quickstart.yaml        -> ./data/quickstart/
-# Until the PyBullet task suite is wired in, this uses the built-in procedural source
-# (ray-cast spheres on a table: exact depth, normals, segmentation, cameras and 7-DoF actions).
+# A Franka Panda does 6 PyBullet tasks with scripted experts; every frame has exact metric depth,
+# geometric normals, instance segmentation, camera intrinsics/poses and the 7-DoF action.
 name: quickstart
 seed: 0
 sources:
-  - name: spheres
-    type: procedural
-    episodes: 24
+  - name: panda
+    type: pybullet
+    episodes: 12                      # round-robin over the tasks below
     params:
-      frames: 16
+      tasks: [pick_and_place, stack_blocks, open_drawer, push_button, close_box, lid_off]
+      cameras: [front, wrist]
       height: 96
-      width: 128
-      cameras: [front, left]
-annotators: []          # the procedural source has exact normals; see docs/recipes.md
-splits: {train: 0.9, val: 0.1}
+      width: 96
+      max_frames: 24                  # frames per episode at most (subsampled evenly)
+splits: {train: 0.75, val: 0.25}
 shards:
-  max_samples: 32       # samples per shard at most
-  max_bytes: 64MB       # and bytes per shard at most
-  episodes_per_task: 4  # unit of scheduling, resume and completion records
+  max_samples: 32                     # samples per shard at most
+  max_bytes: 64MB                     # and bytes per shard at most
+  episodes_per_task: 1                # unit of scheduling, resume and completion records
 encoding:
-  rgb: png              # png (lossless) | h264 (PyAV, ~10x smaller)
-  depth: png16          # 0.1 mm steps (falls back to float32 npy when a clip spans > 6.5 m)
+  rgb: png                            # png (lossless) | h264 (PyAV, ~6x smaller)
+  depth: png16                        # 0.1 mm steps (float32 npy when a clip spans > 6.5 m)
   normal: png16
 executor:
   type: local
   workers: 2
-on_error: stop          # stop | skip (skipped episodes are counted in the manifest)
+on_error: stop                        # stop | skip (skipped episodes are counted in the manifest)

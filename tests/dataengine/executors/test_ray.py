@@ -53,7 +53,8 @@ def test_cluster_listens_on_loopback_only(ray_cluster):
 
 
 def test_quickstart_local_and_ray_give_identical_samples(ray_cluster, tmp_path):
-    recipe = load_recipe(REPO / "recipes" / "quickstart.yaml")
+    recipe = load_recipe(REPO / "recipes" / "quickstart.yaml")   # the real quickstart, 2 episodes
+    recipe = recipe.model_copy(update={"sources": [s.model_copy(update={"episodes": 2}) for s in recipe.sources]})
     build(recipe, tmp_path / "local", progress=False)
     ray_recipe = recipe.model_copy(update={"executor": recipe.executor.model_copy(update={"type": "ray"})})
     build(ray_recipe, tmp_path / "ray", progress=False)
