@@ -125,12 +125,12 @@ class EncodeSamples(EpisodeStep):
 
     name = "encode"
 
-    def __init__(self, encoding: Encoding, provenance: dict):
-        self.encoding, self.provenance = encoding, provenance
+    def __init__(self, encoding: Encoding, provenance: dict[str, dict]):
+        self.encoding = encoding
+        self.provenance = provenance          # source name -> the provenance its samples carry
 
     def process(self, ep: Episode, ctx: TaskContext) -> list[dict]:
-        prov = {**self.provenance, "source": self.provenance["sources"][ep.source]}
-        prov.pop("sources")
+        prov = self.provenance[ep.source]
         samples = [encode_clip(ep, cam, ctx.task.split, self.encoding, prov) for cam in ep.cameras]
         for cam in ep.cameras:
             if cam.depth is not None:
@@ -171,10 +171,10 @@ class WriteShards:
 
 
 def build_steps(recipe: Recipe) -> list:
-    provenance = {"recipe": recipe.name, "recipe_hash": recipe.content_hash(), "seed": recipe.seed,
-                  "dataengine_version": __version__,
-                  "sources": {s.name: {"type": s.type, "name": s.name, "params": s.params}
-                              for s in recipe.sources}}
+    common = {"recipe": recipe.name, "recipe_hash": recipe.content_hash(), "seed": recipe.seed,
+              "dataengine_version": __version__}
+    provenance = {s.name: {**common, "source": {"type": s.type, "name": s.name, "params": s.params}}
+                  for s in recipe.sources}
     annotate = [Annotate(a.type, a.params, a.sources) for a in recipe.annotators]
     return [ReadEpisodes(recipe), *annotate, CheckEpisodes(),
             EncodeSamples(recipe.encoding.to_encoding(), provenance),
