@@ -58,11 +58,12 @@ class GridMultigrid:
 
     def __init__(self, A: sp.csr_matrix, rows: np.ndarray, cols: np.ndarray, coarsest: int = 300,
                  smooth_levels: int = 1, omega: float = 2.0 / 3.0, sweeps: int = 1,
-                 theta: float = 0.05):
-        self.sweeps, self.omega = sweeps, omega
+                 theta: float = 0.05, max_levels: int | None = None, dtype=np.float32):
+        self.sweeps, self.omega, self.dtype = sweeps, omega, dtype
         self.levels: list[_Level] = []
         A = A.tocsr()
-        while A.shape[0] > coarsest and rows.size > 1:
+        while A.shape[0] > coarsest and rows.size > 1 and (max_levels is None
+                                                             or len(self.levels) < max_levels):
             agg, rows, cols = _aggregate(A, rows, cols, theta)
             nc = int(agg.max()) + 1
             if nc > 0.9 * A.shape[0]:  # barely coarsens (e.g. a one-pixel-wide mask): stop
@@ -71,21 +72,32 @@ class GridMultigrid:
             if len(self.levels) < smooth_levels:  # P <- (I - omega D^-1 A) P: smoothed aggregation
                 P = (P - sp.diags(_jacobi_scale(A, omega)) @ (A @ P)).tocsr()
             R = P.T.tocsr()
-            self.levels.append(_Level(A, _jacobi_scale(A, omega), P, R))
+            self.levels.append(_Level(A.astype(dtype), _jacobi_scale(A, omega).astype(dtype),
+                                      P.astype(dtype), R.astype(dtype)))
             A = (R @ A @ P).tocsr()
-        self.levels.append(_Level(A, _jacobi_scale(A, omega), None, None))
+        self.levels.append(_Level(A.astype(dtype), _jacobi_scale(A, omega).astype(dtype), None, None))
+        self._chol = None
+        if A.shape[0] > 4 * coarsest:  # truncated hierarchy: the bottom is only smoothed
+            return
         dense = A.toarray()
         # The bottom may be singular up to round-off (pure Laplacian): a relative shift keeps it SPD.
         dense[np.diag_indices_from(dense)] += 1e-10 * max(float(np.abs(dense).max()), 1e-300)
         self._chol = sla.cho_factor(dense, lower=True)
 
     def __call__(self, b: np.ndarray) -> np.ndarray:
-        return self._cycle(0, b)
+        # The cycle runs in self.dtype (float32 by default: the matrix-vector products are memory
+        # bound, and a preconditioner only needs to be approximate); CG itself stays in float64.
+        return self._cycle(0, b.astype(self.dtype)).astype(b.dtype)
 
     def _cycle(self, k: int, b: np.ndarray) -> np.ndarray:
         lev = self.levels[k]
         if lev.P is None:
-            return sla.cho_solve(self._chol, b)
+            if self._chol is None:
+                x = lev.dinv * b
+                for _ in range(2 * self.sweeps - 1):
+                    x += lev.dinv * (b - lev.A @ x)
+                return x
+            return sla.cho_solve(self._chol, b.astype(np.float64)).astype(self.dtype)
         x = lev.dinv * b
         for _ in range(self.sweeps - 1):
             x += lev.dinv * (b - lev.A @ x)

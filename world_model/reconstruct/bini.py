@@ -143,7 +143,8 @@ def _data_terms(problem: BiniProblem, lam, target):
 def solve_bini(problem: BiniProblem, k: float = 2.0, z0: np.ndarray | None = None,
                lam=None, target=None, max_iter: int = 100, tol: float = 1e-4,
                cg_rtol: float = 1e-4, cg_maxiter: int = 200, prox: float = 1e-5,
-               rebuild_after: int = 6, preconditioner: str = "multigrid") -> BiniResult:
+               rebuild_after: int = 6, preconditioner: str = "multigrid",
+               adaptive: float = 0.0) -> BiniResult:
     """IRLS for the bilateral energy plus data terms lam * (z - target)^2, from log-depth z0.
 
     Stops when the relative energy change falls under tol (the reference's criterion). prox adds a
@@ -165,7 +166,12 @@ def solve_bini(problem: BiniProblem, k: float = 2.0, z0: np.ndarray | None = Non
             mg = _jacobi(A)
         elif mg is None:
             mg = GridMultigrid(A, problem.graph.rows, problem.graph.cols)
-        z, n_cg = pcg(A, b, z, mg, rtol=cg_rtol, maxiter=cg_maxiter)
+        if adaptive and len(energies) > 1:  # Eisenstat-Walker-like: loose while the energy moves
+            rel = abs(energies[-2] - energies[-1]) / max(energies[-2], 1e-300)
+            rtol_now = float(np.clip(adaptive * rel, cg_rtol, 1e-2))
+        else:
+            rtol_now = cg_rtol
+        z, n_cg = pcg(A, b, z, mg, rtol=rtol_now, maxiter=cg_maxiter)
         cg_total += n_cg
         if n_cg > rebuild_after and preconditioner != "jacobi":
             mg = None

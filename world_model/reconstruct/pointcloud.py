@@ -66,10 +66,14 @@ def write_clip_ply(folder: str | Path, points: list, colors: list) -> list[Path]
             for t, (p, c) in enumerate(zip(points, colors))]
 
 
-def log_rerun(points: list, colors: list, entity: str = "world/points", fps: float = 10.0) -> None:
-    """Log the 4D point cloud to an active rerun recording (rerun.init/connect/save done by caller)."""
+def log_rerun(points: list, colors: list, entity: str = "world/points", fps: float = 10.0,
+              rec=None) -> None:
+    """Log the 4D point cloud (one Points3D per frame on a "frame" timeline) to a rerun recording:
+    rec (an rr.RecordingStream) or, when None, the active global recording (set up by the caller)."""
     import rerun as rr  # optional at import time: only needed when logging
 
+    log = rr if rec is None else rec
     for t, (p, c) in enumerate(zip(points, colors)):
-        rr.set_time("frame", sequence=t) if hasattr(rr, "set_time") else rr.set_time_sequence("frame", t)
-        rr.log(entity, rr.Points3D(p, colors=c))
+        log.set_time("frame", sequence=t)
+        log.set_time("time", duration=t / fps)
+        log.log(entity, rr.Points3D(p, colors=c))

@@ -36,6 +36,7 @@ PRESETS = {
     "bridge": TemporalWeights(20.0, 200.0, 20.0, 20.0),
     "rlbench": TemporalWeights(20.0, 200.0, 2.0, 2.0),
 }
+PRESETS["rt1_bridge"] = PRESETS["rt1"]
 
 
 def get_preset(name: str | TemporalWeights) -> TemporalWeights:

@@ -1,0 +1,67 @@
+"""`world-model reconstruct` end to end on a dataset built with the real pipeline (procedural source:
+exact metric depth and normals, so refined depth must stay close to the stored depth)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from world_model import metrics as M
+from world_model.cli import main
+from world_model.reconstruct.pointcloud import read_ply
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    from dataengine.build import build
+    from dataengine.recipe import parse_recipe
+    from tests.conftest import tiny_recipe
+
+    out = tmp_path_factory.mktemp("wm") / "tiny"
+    build(parse_recipe(tiny_recipe()), out, progress=False)
+    return out
+
+
+def test_reconstruct_dataset_writes_depth_ply_and_rrd(dataset, tmp_path):
+    from dataengine import open_dataset
+
+    out = tmp_path / "rec"
+    rrd = tmp_path / "clip.rrd"
+    assert main(["reconstruct", str(dataset), "--out", str(out), "--samples", "2",
+                 "--rrd", str(rrd)]) == 0
+    summary = json.loads((out / "summary.json").read_text())["clips"]
+    assert len(summary) == 2
+    items = {it["key"]: it for it in open_dataset(dataset, modalities=["depth"])}
+    for key, info in summary.items():
+        depth = np.load(out / key / "depth.npy")
+        gt = items[key]["depth"].numpy()[:, 0]
+        assert depth.shape == gt.shape == (info["frames"], info["height"], info["width"])
+        ok = gt > 0
+        assert M.abs_rel(depth[ok], gt[ok]) < 0.02
+        plys = sorted((out / key).glob("frame_*.ply"))
+        assert len(plys) == info["frames"]
+        pts, cols = read_ply(plys[0])
+        assert pts.shape == (int(ok[0].sum()), 3) and cols.dtype == np.uint8
+    assert rrd.stat().st_size > 0
+
+
+def test_reconstruct_single_tar_and_keys(dataset, tmp_path):
+    shard = sorted((dataset / "shards").rglob("*.tar"))[0]
+    from dataengine import open_dataset
+
+    key = next(iter(open_dataset(shard, modalities=["depth"])))["key"]
+    out = tmp_path / "one"
+    assert main(["reconstruct", str(shard), "--out", str(out), "--keys", key, "--no-ply"]) == 0
+    assert (out / key / "depth.npy").exists() and not list((out / key).glob("*.ply"))
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["/does/not/exist"], "no such dataset"),
+    (["{ds}", "--keys", "nope"], "no sample with key"),
+    (["{ds}", "--preset", "nope"], "unknown preset"),
+    (["{ds}", "--samples", "0"], "--samples"),
+])
+def test_bad_input_exits_2(dataset, tmp_path, capsys, argv, message):
+    argv = [a.replace("{ds}", str(dataset)) for a in argv]
+    assert main(["reconstruct", *argv, "--out", str(tmp_path / "o")]) == 2
+    assert message in capsys.readouterr().err

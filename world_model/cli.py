@@ -1,0 +1,159 @@
+"""`world-model` command line: 4D reconstruction of RGB-DN clips.
+
+    world-model reconstruct DATASET_OR_TAR --out DIR [--keys K ...] [--samples N]
+                            [--preset rlbench|rt1_bridge|rt1|bridge] [--rrd OUT.rrd]
+                            [--near M --far M] [--no-ply]
+
+Reads clips with dataengine.open_dataset (rgb, depth, normal and, where stored, flow: otherwise DIS
+flow on the RGB), refines each clip's depth (normal integration + the temporal consistency and
+regularisation terms, docs/reconstruction.md) and writes, per clip, DIR/<key>/depth.npy (float32
+[T,H,W] metres, 0 = invalid), DIR/<key>/frame_000000.ply ... (the 4D point cloud, world frame, one
+binary PLY per frame) and DIR/summary.json. Exit status: 0 done, 2 bad usage or bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+class InputError(Exception):
+    """Bad usage or bad input: reported as `error: ...` with exit status 2."""
+
+
+def make_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="world-model", description="TesserAct 4D world-model tools")
+    sub = ap.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("reconstruct", help="refine depth and build 4D point clouds from RGB-DN clips",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    r.add_argument("source", help="dataset folder, manifest.json or .tar shard")
+    r.add_argument("--out", required=True, type=Path, help="output folder")
+    r.add_argument("--keys", nargs="+", help="only these sample keys")
+    r.add_argument("--samples", type=int, help="at most N clips")
+    r.add_argument("--split", help="only this split (needs a dataset folder or manifest)")
+    r.add_argument("--preset", default="rlbench", help="loss weights: rlbench, rt1_bridge, rt1, bridge")
+    r.add_argument("--near", type=float, help="near plane (m) for relative/disparity depth")
+    r.add_argument("--far", type=float, help="far plane (m) for relative/disparity depth")
+    r.add_argument("--rrd", type=Path, help="also save the 4D point cloud as a rerun .rrd recording")
+    r.add_argument("--no-ply", action="store_true", help="skip the per-frame PLY files")
+    r.set_defaults(func=cmd_reconstruct)
+    return ap
+
+
+def _clip_arrays(item: dict, key: str):
+    """(rgb [T,H,W,3] uint8, depth [T,H,W], normal [T,H,W,3], K, T_world_cam, flow or None, valid)."""
+    missing = [m for m in ("rgb", "depth", "normal", "K", "T_world_cam") if m not in item]
+    if missing:
+        raise InputError(f"sample {key}: missing {', '.join(missing)} (reconstruction needs rgb, "
+                         "depth, normal, K and T_world_cam)")
+    to_np = lambda v: v.numpy() if hasattr(v, "numpy") else np.asarray(v)  # noqa: E731
+    rgb = to_np(item["rgb"]).transpose(0, 2, 3, 1).astype(np.uint8)
+    depth = to_np(item["depth"])[:, 0].astype(np.float64)
+    normal = to_np(item["normal"]).transpose(0, 2, 3, 1).astype(np.float64)
+    flow = to_np(item["flow"]).transpose(0, 2, 3, 1).astype(np.float32) if "flow" in item else None
+    valid = to_np(item["depth_valid"])[:, 0].astype(bool) if "depth_valid" in item else None
+    return rgb, depth, normal, to_np(item["K"]).astype(np.float64), \
+        to_np(item["T_world_cam"]).astype(np.float64), flow, valid
+
+
+def cmd_reconstruct(args) -> int:
+    from dataengine import open_dataset
+    from .reconstruct.pointcloud import log_rerun, write_clip_ply
+    from .reconstruct.presets import get_preset
+    from .reconstruct.temporal import reconstruct_clip
+
+    src = Path(args.source)
+    if not str(args.source).startswith(("http://", "https://", "pipe:")) and not src.exists():
+        raise InputError(f"{args.source}: no such dataset folder or shard")
+    if args.samples is not None and args.samples < 1:
+        raise InputError(f"--samples must be at least 1, got {args.samples}")
+    try:
+        preset = get_preset(args.preset)
+    except ValueError as exc:
+        raise InputError(f"--preset: {exc}") from None
+    try:
+        ds = open_dataset(str(src), split=args.split,
+                          modalities=["rgb", "depth", "normal", "flow"], with_meta=True)
+    except Exception as exc:  # unreadable manifest, bad split, no shards, ...
+        raise InputError(f"{args.source}: cannot open dataset: {exc}") from None
+
+    rec = None
+    if args.rrd:
+        import rerun as rr
+        rec = rr.RecordingStream("world_model_reconstruct")
+        args.rrd.parent.mkdir(parents=True, exist_ok=True)
+        rec.set_sinks(rr.FileSink(str(args.rrd)))
+    args.out.mkdir(parents=True, exist_ok=True)
+    wanted = set(args.keys) if args.keys else None
+    done, summary = [], {}
+    try:
+        for item in ds:
+            key = str(item["key"])
+            if wanted is not None and key not in wanted:
+                continue
+            rgb, depth, normal, K, T_wc, flow, valid = _clip_arrays(item, key)
+            kind = str(item.get("depth_kind", "metric"))
+            if kind != "metric" and (args.near is None or args.far is None):
+                raise InputError(f"sample {key}: depth is {kind!r}; give --near and --far (metres)")
+            t0 = time.perf_counter()
+            try:
+                res = reconstruct_clip(rgb, depth, normal, K, T_wc, flow=flow, depth_kind=kind,
+                                       preset=preset, near=args.near, far=args.far, valid=valid)
+            except ValueError as exc:
+                raise InputError(f"sample {key}: {exc}") from None
+            folder = args.out / key.replace("/", "_")
+            folder.mkdir(parents=True, exist_ok=True)
+            np.save(folder / "depth.npy", res.depth.astype(np.float32))
+            if not args.no_ply:
+                write_clip_ply(folder, res.points, res.colors)
+            if rec is not None:
+                log_rerun(res.points, res.colors, entity=f"{key}/world/points",
+                          fps=float(item.get("fps", 10.0)), rec=rec)
+            summary[key] = {"frames": int(depth.shape[0]), "height": int(depth.shape[1]),
+                            "width": int(depth.shape[2]), "depth_kind": kind,
+                            "flow": "stored" if flow is not None else "dis",
+                            "seconds": time.perf_counter() - t0,
+                            "points_per_frame": [int(len(p)) for p in res.points]}
+            done.append(key)
+            print(f"{key}: {depth.shape[0]} frames, {summary[key]['seconds']:.2f} s -> {folder}")
+            if args.samples is not None and len(done) >= args.samples:
+                break
+    except InputError:
+        raise
+    except (OSError, ValueError, KeyError, RuntimeError) as exc:  # corrupt shard, bad sample, ...
+        raise InputError(f"{args.source}: {exc}") from None
+    finally:
+        if rec is not None:
+            rec.flush()
+            rec.disconnect()
+    if wanted is not None and wanted - set(done) and (args.samples is None or len(done) < args.samples):
+        raise InputError(f"{args.source}: no sample with key(s) {', '.join(sorted(wanted - set(done)))}")
+    if not done:
+        raise InputError(f"{args.source}: no samples to reconstruct")
+    (args.out / "summary.json").write_text(json.dumps({"preset": args.preset, "clips": summary},
+                                                      indent=2))
+    if args.rrd:
+        print(f"saved {args.rrd}")
+    return 0
+
+
+def main(argv=None) -> int:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    args = make_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
