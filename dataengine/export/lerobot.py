@@ -168,9 +168,14 @@ def _splits(rows: list[dict]) -> dict[str, str]:
     return {"train": f"0:{len(rows)}"}  # interleaved: per-episode split is in dataengine/split
 
 
-def export_lerobot(source, out, episodes: int | None = None) -> str:
+def export_lerobot(source, out, episodes: int | None = None,
+                   modalities: list[str] | None = None) -> str:
+    """`modalities` (e.g. ["rgb", "depth"]) leaves the other image-like modalities out."""
     writer = LeRobotWriter(Path(out))
     for ep in iter_episodes(source, episodes):
+        if modalities is not None:
+            drop = {"depth", "normal"} - set(modalities)
+            ep.samples = [{k: v for k, v in s.items() if k not in drop} for s in ep.samples]
         writer.add(ep)
     writer.finish(_splits(writer.episodes))
     return (f"wrote {out}: LeRobot {S.CODEBASE_VERSION}, {len(writer.episodes)} episodes, "
