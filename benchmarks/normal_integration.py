@@ -24,14 +24,14 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from world_model.metrics import made  # noqa: E402
-from world_model.reconstruct.bini import bini  # noqa: E402
+from world_model.reconstruct.bini import REFERENCE_SOLVER, bini  # noqa: E402
 from world_model.reconstruct.diligent import OBJECTS, load_object  # noqa: E402
 from world_model.reconstruct.synthetic import procedural_clip  # noqa: E402
 
 REFERENCE = {"bear": 0.334, "buddha": 1.098, "cat": 0.074, "cow": 0.058, "goblet": 9.018,
              "harvest": 1.838, "pot1": 0.635, "pot2": 0.220, "reading": 0.257}
 REFERENCE_SECONDS = {"all_nine": 25.5, "full_frame_480x640": 167.0}
-BASELINE = dict(preconditioner="jacobi", cg_rtol=1e-3, cg_maxiter=5000, prox=0.0)
+BASELINE = REFERENCE_SOLVER
 
 
 def run_objects(k: float, **solver) -> dict:

@@ -1,6 +1,7 @@
 """4D reconstruction ablation on synthetic clips with ground truth (the paper's loss ablation).
 
-    python benchmarks/reconstruct_4d.py [--json PATH] [--size 96] [--frames 8] [--clips 3] [--no-timing]
+    python benchmarks/reconstruct_4d.py [--json PATH] [--size 96] [--frames 8] [--clips 3] [--preset rlbench]
+        [--corruption flicker|noise] [--no-timing]
 
 Depth and normals are corrupted like generated videos (per-frame scale/shift flicker, blur, noise),
 then reconstructed with: raw depth, per-frame integration only, + consistency, + regularisation.
@@ -54,11 +55,15 @@ def evaluate(clip, D) -> dict:
             "chamfer_l1_mm": 1000 * float(np.mean(ch)), "flicker": float(np.std(med))}
 
 
-def ablation(size, frames, clips, preset) -> dict:
+CORRUPTIONS = {"flicker": {},  # per-frame scale +-5 %, shift +-2 cm, blur, 1 % noise, 3 deg normals
+               "noise": dict(flicker=0.0, shift=0.0, noise=0.03)}  # no scale flicker, 3 % noise
+
+
+def ablation(size, frames, clips, preset, corruption="flicker") -> dict:
     rows = {k: [] for k in ["raw", *VARIANTS]}
     for seed in range(clips):
         clip = procedural_clip(frames=frames, height=size, width=size, seed=seed)
-        d, n = corrupt(clip.depth, clip.normal, seed=100 + seed)
+        d, n = corrupt(clip.depth, clip.normal, seed=100 + seed, **CORRUPTIONS[corruption])
         rows["raw"].append(evaluate(clip, d))
         for name, kw in VARIANTS.items():
             res = reconstruct_clip(clip.rgb, d, n, clip.K, clip.T_world_cam, flow=clip.flow,
@@ -82,15 +87,16 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=8)
     ap.add_argument("--clips", type=int, default=3)
     ap.add_argument("--preset", default="rlbench")
+    ap.add_argument("--corruption", default="flicker", choices=sorted(CORRUPTIONS))
     ap.add_argument("--no-timing", action="store_true")
     args = ap.parse_args(argv)
-    res = ablation(args.size, args.frames, args.clips, args.preset)
+    res = ablation(args.size, args.frames, args.clips, args.preset, args.corruption)
     keys = list(next(iter(res.values())))
     print(f"{'variant':16s} " + " ".join(f"{k:>16s}" for k in keys))
     for name, r in res.items():
         print(f"{name:16s} " + " ".join(f"{r[k]:16.4f}" for k in keys))
     report = {"ablation": res, "size": args.size, "frames": args.frames, "clips": args.clips,
-              "preset": args.preset}
+              "preset": args.preset, "corruption": args.corruption}
     if not args.no_timing:
         report["timing"] = {f"{h}x{w}": timing((h, w)) for h, w in ((256, 256), (480, 640))}
         for k, v in report["timing"].items():

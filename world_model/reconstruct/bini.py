@@ -151,7 +151,11 @@ def solve_bini(problem: BiniProblem, k: float = 2.0, z0: np.ndarray | None = Non
     proximal term prox * mean(s^2) * (z - z_previous)^2 from the second iteration on: it vanishes at
     a fixed point, but damps the drift of parts that the bilateral weights have nearly cut off (their
     offset is barely determined by the energy). The multigrid hierarchy is rebuilt when a solve
-    needed more than rebuild_after CG iterations; preconditioner="jacobi" is the plain baseline.
+    needed more than rebuild_after CG iterations (between rebuilds the stale hierarchy is still an
+    SPD preconditioner); preconditioner="jacobi" is the plain baseline (see REFERENCE_SOLVER).
+    adaptive > 0 loosens the inner tolerance to adaptive * (last relative energy change), clipped to
+    [cg_rtol, 1e-2] (Eisenstat-Walker-like; off by default: on harvest, inexact solves at 1e-3 steer
+    IRLS into a worse local minimum, 1.6 -> 2.2-2.9 mm).
     """
     t0 = time.perf_counter()
     lam, target = _data_terms(problem, lam, target)
@@ -182,6 +186,15 @@ def solve_bini(problem: BiniProblem, k: float = 2.0, z0: np.ndarray | None = Non
     depth = np.zeros(problem.graph.mask.shape)
     depth[problem.graph.rows, problem.graph.cols] = np.exp(z)
     return BiniResult(depth, z, it, cg_total, energies, time.perf_counter() - t0)
+
+
+# The reference implementation's stopping behaviour (benchmarks/README.md): Jacobi-preconditioned CG
+# to rtol 1e-3 of ||b||, warm-started from the previous IRLS iterate, no damping; IRLS stops at a
+# relative energy change of 1e-4 or 100 iterations. Its inexact solves barely move the slowest modes
+# (the offsets of parts the bilateral weights cut apart), which keep their values from the first,
+# continuous solve: solve_bini(problem, **REFERENCE_SOLVER) reproduces the reference's figures to
+# ~0.01 mm on 7 of 9 DiLiGenT objects, at Jacobi-CG cost (thousands of CG iterations per object).
+REFERENCE_SOLVER = dict(preconditioner="jacobi", cg_rtol=1e-3, cg_maxiter=5000, prox=0.0)
 
 
 def _jacobi(A):
