@@ -9,6 +9,10 @@ from .errors import FormatError
 from .geometry import crop_intrinsics, scale_intrinsics
 
 
+ARRAYS = ("rgb", "depth", "depth_valid", "normal", "segmentation", "valid", "flow", "flow_backward",
+          "flow_valid")
+
+
 def select_frames(meta: dict, num_frames, clip_len, stride, clip_start, keyframes_only, seed,
                   where: str) -> np.ndarray:
     """Indices of the frames to return.
@@ -40,7 +44,7 @@ def apply_resize_crop(out: dict, idx: np.ndarray, resize, crop) -> dict:
     K = np.asarray(out["meta"]["K"], dtype=np.float64)
     res = {"meta": out["meta"]}
     whole = len(idx) == int(out["meta"]["num_frames"]) and np.array_equal(idx, np.arange(len(idx)))
-    for name in ("rgb", "depth", "depth_valid", "normal", "segmentation", "valid", "flow"):
+    for name in ARRAYS:
         if name in out:
             res[name] = out[name] if whole else out[name][idx]  # fancy indexing copies: avoid it
     if resize is not None:
@@ -49,8 +53,9 @@ def apply_resize_crop(out: dict, idx: np.ndarray, resize, crop) -> dict:
         for name in list(res):
             if name != "meta":
                 res[name] = _resize(name, res[name], h, w)
-        if "flow" in res:
-            res["flow"] = res["flow"] * np.array([w / W, h / H], np.float32)
+        for name in ("flow", "flow_backward"):
+            if name in res:
+                res[name] = res[name] * np.array([w / W, h / H], np.float32)
         K = scale_intrinsics(K, w / W, h / H)
     if crop is not None:
         H, W = next(v for k, v in res.items() if k != "meta").shape[1:3]

@@ -230,13 +230,12 @@ def to_tensors(out: dict, idx: np.ndarray, key: str, with_meta: bool) -> dict[st
         "K": torch.tensor(out["K"], dtype=torch.float32),
         "T_world_cam": torch.tensor(np.asarray(meta["T_world_cam"])[idx], dtype=torch.float32),
     }
-    chw = {"rgb": (0, 3, 1, 2), "normal": (0, 3, 1, 2), "flow": (0, 3, 1, 2)}
-    for name in ("rgb", "normal", "flow"):
+    for name in ("rgb", "normal", "flow", "flow_backward"):   # [T,H,W,C] -> [T,C,H,W]
         if name in out:
-            item[name] = torch.from_numpy(np.ascontiguousarray(out[name])).permute(*chw[name])
+            item[name] = torch.from_numpy(np.ascontiguousarray(out[name])).permute(0, 3, 1, 2)
     if item["depth_kind"] == "metric":
         out.pop("depth_valid", None)  # metric depth marks invalid pixels with 0: derivable, not shipped
-    for name in ("depth", "depth_valid", "segmentation", "valid"):
+    for name in ("depth", "depth_valid", "segmentation", "valid", "flow_valid"):   # [T,H,W] -> [T,1,H,W]
         if name in out:
             item[name] = torch.from_numpy(np.ascontiguousarray(out[name]))[:, None]
     for name in ("action", "state"):

@@ -52,6 +52,8 @@ def build_manifest(recipe, results: Iterable, seconds: float) -> dict[str, Any]:
     return {
         "format_version": FORMAT_VERSION, "recipe": recipe.name, "recipe_hash": recipe.content_hash(),
         "seed": recipe.seed, "shards": shards,
+        "sources": {s.name: {"type": s.type, "episodes": s.episodes, "params": s.params}
+                    for s in recipe.sources},
         "totals": {"samples": sum(s["samples"] for s in shards), "shards": len(shards),
                    "bytes": sum(s["bytes"] for s in shards), "episodes": counters.get("episodes", 0),
                    "frames": counters.get("frames", 0),

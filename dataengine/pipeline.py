@@ -170,10 +170,20 @@ class WriteShards:
             raise
 
 
+def params_hash(params: dict) -> str:
+    import hashlib
+
+    return hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:16]
+
+
 def build_steps(recipe: Recipe) -> list:
     common = {"recipe": recipe.name, "recipe_hash": recipe.content_hash(), "seed": recipe.seed,
               "dataengine_version": __version__}
-    provenance = {s.name: {**common, "source": {"type": s.type, "name": s.name, "params": s.params}}
+    # Source parameters can hold absolute input paths, which samples must not carry: samples name
+    # the source and the hash of its parameters; the parameters themselves are in recipe.yaml and
+    # the manifest.
+    provenance = {s.name: {**common, "source": {"type": s.type, "name": s.name,
+                                                "params_sha256": params_hash(s.params)}}
                   for s in recipe.sources}
     annotate = [Annotate(a.type, a.params, a.sources) for a in recipe.annotators]
     return [ReadEpisodes(recipe), *annotate, CheckEpisodes(),

@@ -163,6 +163,10 @@ class ShardWriter:
         """Drop the shard in progress (its temporary file) after a failure."""
         o, self._open = self._open, None
         if o is not None:
+            try:
+                o["writer"].close()   # finish the TarFile first, or its destructor writes to a closed file
+            except (OSError, ValueError, tarfile.TarError):
+                pass                  # the shard is discarded anyway; the original error propagates
             o["f"].close()
             o["tmp"].unlink(missing_ok=True)
 

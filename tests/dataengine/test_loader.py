@@ -166,3 +166,22 @@ def test_exact_once_with_shuffle_and_workers_many_epochs(built_dataset):
     for epoch in itertools.islice(itertools.count(), 3):
         ds.set_epoch(epoch)
         assert sorted(keys_of(ds, 2)) == all_keys(built_dataset)
+
+
+def test_flow_members_reach_loader_items_and_follow_resize(tmp_path):
+    from dataengine.build import build
+    from dataengine.recipe import parse_recipe
+    from tests.conftest import tiny_recipe
+
+    flow = {"type": "flow", "params": {"estimator": "opencv_dis", "cache": False}}
+    recipe = parse_recipe(tiny_recipe(annotators=[flow]))
+    build(recipe, tmp_path / "ds", progress=False)
+    item = next(iter(open_dataset(tmp_path / "ds")))
+    T = item["rgb"].shape[0]
+    assert item["flow"].shape == (T, 2, 24, 32) and item["flow_backward"].shape == (T, 2, 24, 32)
+    assert item["flow_valid"].shape == (T, 1, 24, 32) and item["flow_valid"].dtype == torch.bool
+    small = next(iter(open_dataset(tmp_path / "ds", resize=(12, 16))))
+    assert small["flow_backward"].shape[-2:] == (12, 16)
+    # Nearest-neighbour resampling picks a subset of the vectors, each scaled by the size ratio 1/2.
+    big, got = item["flow"][:-1].abs().max(), small["flow"][:-1].abs().max()
+    assert 0 < got <= 0.5 * big + 1e-6
