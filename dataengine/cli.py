@@ -78,7 +78,7 @@ def _inspect(args) -> int:
 def _export(args) -> int:
     from .export import export
 
-    print(export(args.dataset, args.to, args.out, episodes=args.episodes))
+    print(export(args.dataset, args.to, args.out, episodes=args.episodes, fps=args.fps))
     return 0
 
 
@@ -134,6 +134,8 @@ def make_parser() -> argparse.ArgumentParser:
     x.add_argument("--to", required=True, choices=["lerobot", "mcap"])
     x.add_argument("out", help="output folder (lerobot) or .mcap file")
     x.add_argument("--episodes", type=int, help="only the first K episodes (default: all)")
+    x.add_argument("--fps", type=int, help="lerobot: resample every episode to this frame rate "
+                   "(LeRobot has one integer rate per dataset)")
     x.set_defaults(func=_export)
     return p
 

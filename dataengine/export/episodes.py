@@ -12,6 +12,9 @@ from ..errors import FormatError
 from ..inspect.run import iter_samples
 
 
+PER_FRAME_META = ("T_world_cam", "action", "state", "ee_pose")
+
+
 @dataclass
 class StoredEpisode:
     episode_id: str
@@ -32,6 +35,25 @@ class StoredEpisode:
     @property
     def fps(self) -> float:
         return float(self.meta.get("fps", 0)) or 10.0
+
+    def resampled(self, fps: float) -> "StoredEpisode":
+        """The episode at another frame rate, by nearest frame in time (all cameras, per-frame
+        metadata and keyframes follow). Used where a format needs one fixed rate (LeRobot)."""
+        duration = self.num_frames / self.fps
+        count = max(1, int(round(duration * fps)))
+        idx = np.minimum(np.rint(np.arange(count) * self.fps / fps).astype(int), self.num_frames - 1)
+        samples = []
+        for s in self.samples:
+            meta = dict(s["meta"])
+            for key in PER_FRAME_META:
+                if key in meta:
+                    meta[key] = [meta[key][i] for i in idx]
+            meta["keyframes"] = sorted({int(np.abs(idx - k).argmin()) for k in meta.get("keyframes", [])})
+            meta.update(num_frames=count, fps=float(fps), resampled_from_fps=self.fps)
+            arrays = {k: v[idx] for k, v in s.items() if isinstance(v, np.ndarray) and v.ndim >= 1
+                      and v.shape[0] == self.num_frames}
+            samples.append({**s, **arrays, "meta": meta})
+        return StoredEpisode(self.episode_id, samples)
 
     def series(self, name: str) -> np.ndarray | None:
         """Episode-level per-frame array from the metadata (action, state, ee_pose), or None."""

@@ -27,10 +27,9 @@ from .lerobot_video import CODEC, VideoStream
 class LeRobotWriter:
     """Writes episodes as they come (frame table row group per episode), metadata at the end."""
 
-    def __init__(self, root: Path):
-        if root.exists() and any(root.iterdir()):
-            raise InputError(f"{root}: output folder exists and is not empty")
+    def __init__(self, root: Path, fps: int | None = None):
         self.root = root
+        self.fps = fps          # None: the first episode's rate, which must then be an integer
         self.features: dict | None = None
         self.videos: dict[str, VideoStream] = {}
         self.table: pq.ParquetWriter | None = None
@@ -40,6 +39,8 @@ class LeRobotWriter:
         self.frames = 0
 
     def add(self, ep: StoredEpisode) -> None:
+        if self.fps is not None and abs(ep.fps - self.fps) > 1e-6:
+            ep = ep.resampled(self.fps)   # LeRobot has one frame rate per dataset
         if self.features is None:
             self._start(ep)
         self._check(ep)
@@ -70,9 +71,11 @@ class LeRobotWriter:
 
     def _start(self, ep: StoredEpisode) -> None:
         (self.root / S.data_path()).parent.mkdir(parents=True, exist_ok=True)
-        self.fps = int(round(ep.fps))
-        if abs(self.fps - ep.fps) > 1e-6:
-            raise InputError(f"export --to lerobot: LeRobot v3 needs an integer fps, got {ep.fps}")
+        if self.fps is None:
+            if abs(round(ep.fps) - ep.fps) > 1e-6:
+                raise InputError(f"export --to lerobot: LeRobot v3 needs one integer fps; episode "
+                                 f"{ep.episode_id!r} has {ep.fps:.4g}: pass --fps N to resample")
+            self.fps = int(round(ep.fps))
         self.cameras = ep.cameras
         self.features = dict(S.DEFAULT_FEATURES)
         for s in ep.samples:
@@ -169,9 +172,10 @@ def _splits(rows: list[dict]) -> dict[str, str]:
 
 
 def export_lerobot(source, out, episodes: int | None = None,
-                   modalities: list[str] | None = None) -> str:
-    """`modalities` (e.g. ["rgb", "depth"]) leaves the other image-like modalities out."""
-    writer = LeRobotWriter(Path(out))
+                   modalities: list[str] | None = None, fps: int | None = None) -> str:
+    """`modalities` (e.g. ["rgb", "depth"]) leaves the other image-like modalities out; `fps`
+    resamples every episode to that rate (nearest frame)."""
+    writer = LeRobotWriter(Path(out), fps)
     for ep in iter_episodes(source, episodes):
         if modalities is not None:
             drop = {"depth", "normal"} - set(modalities)
