@@ -1,10 +1,10 @@
-"""Cameras: poses (OpenCV axes), TinyRenderer images, linearised depth and ray-cast normals.
+"""Cameras: poses (OpenCV axes), TinyRenderer images, linearised depth, reference ray casts.
 
 Conventions (docs/format.md): T_world_cam maps camera points to the world; K uses integer pixel
 centres. TinyRenderer's principal point is (W/2, H/2 - 1), not the image centre (checked by ray casts,
-see tests). Depth is the z-buffer linearised to metric z-depth; normals come from ray casts against
-the collision shapes (which equal the visual shapes for every body we build and for the Panda),
-and pixels where the ray and the z-buffer disagree fall back to the depth operator and are invalid.
+see tests). Depth is the z-buffer linearised to metric z-depth. Normals: normals.py (analytic per
+primitive, z-buffer differences on mesh links); ray casts here are the slow reference the geometry
+tests compare against ("raycast" mode).
 """
 
 from __future__ import annotations
@@ -80,19 +80,42 @@ def view_matrix(T_world_cam: np.ndarray) -> list:
     return view.flatten(order="F").tolist()
 
 
-def render(cid, T_world_cam, K, proj, width, height, light, shadows=False):
-    """(rgb uint8 [H,W,3], depth float32 metres [H,W], raw segmentation [H,W]) from TinyRenderer."""
+def capture(cid, T_world_cam, proj, width, height, light, shadows=False):
+    """One TinyRenderer call: raw (rgba [H,W,4] uint8, z-buffer [H,W], segmentation [H,W]) arrays.
+
+    This is the whole cost of "bare" rendering; one call gives colour, depth and the mask."""
     direction, colour = light
     _, _, rgba, zbuf, seg = p.getCameraImage(
         width, height, view_matrix(T_world_cam), proj, lightDirection=list(direction),
         lightColor=list(colour), shadow=int(shadows), lightAmbientCoeff=0.45,
         lightDiffuseCoeff=0.55, lightSpecularCoeff=0.05, renderer=p.ER_TINY_RENDERER,
         flags=p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX, physicsClientId=cid)
+    return rgba, zbuf, seg
+
+
+def linearise(zbuf, height, width, out=None) -> np.ndarray:
+    """z-buffer -> metric z-depth float32 [H,W] (0 where nothing was hit: the far plane).
+
+    Computed in float32 (the z-buffer is float32 already; the arithmetic adds at most about one
+    z-buffer step of error, under 0.1 mm at 3 m)."""
+    z = np.asarray(zbuf, np.float32).reshape(height, width)
+    out = np.empty((height, width), np.float32) if out is None else out
+    np.multiply(z, np.float32(-(FAR - NEAR)), out=out)
+    out += np.float32(FAR)
+    np.divide(np.float32(FAR * NEAR), out, out=out)
+    out[z >= 1.0] = 0.0
+    return out
+
+
+def convert(rgba, zbuf, seg, height, width):
+    """(rgb uint8 [H,W,3], depth float32 metres [H,W], raw segmentation int32 [H,W])."""
     rgb = np.asarray(rgba, np.uint8).reshape(height, width, 4)[..., :3].copy()
-    z = np.asarray(zbuf, np.float64).reshape(height, width)
-    depth = FAR * NEAR / (FAR - (FAR - NEAR) * z)
-    depth = np.where(z < 1.0, depth, 0.0).astype(np.float32)   # far plane = nothing hit
-    return rgb, depth, np.asarray(seg, np.int64).reshape(height, width)
+    return rgb, linearise(zbuf, height, width), np.asarray(seg, np.int32).reshape(height, width)
+
+
+def render(cid, T_world_cam, K, proj, width, height, light, shadows=False):
+    """(rgb uint8 [H,W,3], depth float32 metres [H,W], raw segmentation [H,W]) from TinyRenderer."""
+    return convert(*capture(cid, T_world_cam, proj, width, height, light, shadows), height, width)
 
 
 def pixel_rays(K, T_world_cam, height, width):
@@ -126,18 +149,23 @@ def raycast(cid, K, T_world_cam, height, width, threads=1):
     return z.reshape(height, width), normals.reshape(height, width, 3), uids.reshape(height, width)
 
 
-def normals_and_valid(cid, K, T_world_cam, depth, raw_seg, threads=1, mode="geometry"):
+def normals_and_valid(cid, K, T_world_cam, depth, raw_seg, threads=1, mode="geometry",
+                      cache=None, previous=None, out=None, link_poses=None):
     """Camera-frame unit normals facing the camera and the trusted-geometry mask.
 
-    mode: "geometry" (analytic per primitive, ray casts for meshes), "raycast" (every pixel) or
-    "depth" (geometry.depth_to_normals on the linearised depth; every depth pixel valid).
+    mode: "geometry" (analytic per primitive, z-buffer differences on mesh links: see normals.py),
+    "geometry_raycast" (analytic per primitive, ray casts on mesh links), "raycast" (every pixel
+    ray cast) or "depth" (geometry.depth_to_normals on the linearised depth; every depth pixel valid).
+    previous, out, link_poses: see normals.compute (geometry modes only).
     """
-    fallback = geometry.depth_to_normals(depth, K)
     if mode == "depth":
-        return fallback, depth > 0
-    if mode == "geometry":
+        return geometry.depth_to_normals(depth, K), depth > 0
+    if mode in ("geometry", "geometry_raycast"):
         from . import normals
-        return normals.compute(cid, K, T_world_cam, depth, raw_seg, threads)
+        return normals.compute(cid, K, T_world_cam, depth, raw_seg, cache, threads,
+                               mesh="raycast" if mode == "geometry_raycast" else "depth",
+                               previous=previous, out=out, link_poses=link_poses)
+    fallback = geometry.depth_to_normals(depth, K)
     z_ray, n_world, uids = raycast(cid, K, T_world_cam, *depth.shape, threads=threads)
     seg_uid = np.where(raw_seg >= 0, raw_seg & ((1 << 24) - 1), -1)
     agree = (depth > 0) & (uids >= 0) & (np.abs(z_ray - depth) < MESH_AGREE_M) & (uids == seg_uid)

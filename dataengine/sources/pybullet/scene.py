@@ -29,6 +29,7 @@ class Scene:
         self.bodies: dict[str, int] = {}
         self._ids: dict[tuple[int, int], int] = {}   # (uid, link or -2 = whole body) -> instance id
         self.labels: dict[int, str] = {0: "background"}
+        self._lut: np.ndarray | None = None          # [uid, link + 1] -> instance id
 
     # -- registration ------------------------------------------------------------------------
     def register(self, uid: int, name: str, per_link: bool = False) -> int:
@@ -40,18 +41,34 @@ class Scene:
                 f"{name}/{p.getJointInfo(uid, link, physicsClientId=self.cid)[12].decode()}"
             self._ids[(uid, link)] = iid
             self.labels[iid] = lname
+        self._lut = None
         return uid
 
-    def instance_ids(self, raw: np.ndarray) -> np.ndarray:
+    def instance_ids(self, raw: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """PyBullet's (uid + (link+1) << 24) mask -> our int32 instance ids (0 = background/unknown)."""
-        out = np.zeros(raw.shape, np.int32)
-        for value in np.unique(raw):
-            if value < 0:
-                continue
-            uid, link = int(value) & ((1 << 24) - 1), (int(value) >> 24) - 1
-            iid = self._ids.get((uid, link), self._ids.get((uid, -2), 0))
-            out[raw == value] = iid
+        lut = self.lookup()
+        n_uid, n_link = lut.shape
+        uid, link1 = raw & 0xFFFFFF, raw >> 24
+        known = (raw >= 0) & (uid < n_uid) & (link1 < n_link)
+        flat = np.where(known, uid * n_link + link1, 0)
+        out = np.empty(raw.shape, np.int32) if out is None else out
+        np.take(lut.reshape(-1), flat, out=out)
+        out[~known] = 0
         return out
+
+    def lookup(self) -> np.ndarray:
+        """The [uid, link + 1] -> instance id table behind instance_ids (built once per scene)."""
+        if self._lut is None:
+            uids = [u for u, _ in self._ids] or [0]
+            links = max([link for _, link in self._ids] + [0])
+            lut = np.zeros((max(uids) + 1, links + 2), np.int32)
+            for (uid, link), iid in sorted(self._ids.items(), key=lambda kv: kv[0][1]):
+                if link == -2:
+                    lut[uid, :] = iid            # whole body: every link
+                else:
+                    lut[uid, link + 1] = iid
+            self._lut = lut
+        return self._lut
 
     # -- primitives --------------------------------------------------------------------------
     def box(self, name, half, pos, rgba, mass=0.0, orn=(0, 0, 0, 1), friction=0.8) -> int:

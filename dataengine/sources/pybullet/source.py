@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
+import pybullet
 from pydantic import Field, field_validator
 
 from ... import geometry
@@ -16,6 +17,7 @@ from . import sim
 from .controller import Runner, restore
 from .distractors import add_distractors
 from .keyframes import discover
+from .normals import ShapeCache, link_pose
 from .randomization import Randomization, sample_appearance
 from .robot import STATE_NAMES, Panda
 from .scene import Scene, build_environment
@@ -33,9 +35,11 @@ class PyBulletParams(SourceParams):
     fps: float = Field(10.0, gt=0.5, le=60)              # frames recorded per simulated second
     max_frames: int = Field(60, ge=2, le=1000)           # longer episodes are subsampled evenly
     max_attempts: int = Field(5, ge=1, le=50)
-    # "geometry": analytic per primitive + ray casts for meshes; "raycast": every pixel ray cast;
-    # "depth": geometry.depth_to_normals on the linearised depth (cheapest, not geometric)
-    normals: Literal["geometry", "raycast", "depth"] = "geometry"
+    # "geometry": analytic per primitive, z-buffer differences on the robot's mesh links;
+    # "geometry_raycast": the same with ray casts on mesh links (slow); "raycast": every pixel ray
+    # cast (slow reference); "depth": geometry.depth_to_normals everywhere; "none": no normals
+    normals: Literal["geometry", "geometry_raycast", "raycast", "depth", "none"] = "geometry"
+    segmentation: bool = True                            # instance masks (+ labels)
     shadows: bool = False
     ray_threads: int = Field(1, ge=0, le=64)             # rayTestBatch threads (0 = all cores)
     randomization: Randomization = Randomization()
@@ -153,25 +157,74 @@ class PyBulletSource:
                    **task.extra()})
 
     def _render_camera(self, cid, world, spec, frames) -> CameraClip:
+        """Render every frame of one camera, then convert: colour, depth, instance ids, normals.
+
+        All frames are rendered first (recording the poses of moving primitive links), then
+        converted one after another, so that a fixed camera's previous frame is still in the CPU
+        cache when its unchanged pixels are reused (normals.compute `previous`). Ray-cast normal
+        modes need the live simulator state and convert each frame right after rendering it."""
         p, look, scene = self.params, world["look"], world["scene"]
         light = (look.light_direction, look.light_colour)
-        out = {k: [] for k in ("rgb", "depth", "normal", "seg", "valid", "T")}
-        for f in frames:
+        H, W, T = p.height, p.width, len(frames)
+        rgb = np.empty((T, H, W, 3), np.uint8)
+        depth = np.empty((T, H, W), np.float32)
+        want_normals = p.normals != "none"
+        normal = np.empty((T, H, W, 3), np.float32) if want_normals else None
+        valid = np.empty((T, H, W), bool) if want_normals else None
+        seg = np.empty((T, H, W), np.int32) if p.segmentation else None
+        poses = np.empty((T, 4, 4))
+        shapes = world.setdefault("shapes", ShapeCache(cid))
+        moving = world["run"].moving()
+        static = [u for u in scene.bodies.values() if u not in moving]
+        moving_links = [(u, link) for u in moving if not shapes.has_mesh(u)
+                        for link in range(-1, pybullet.getNumJoints(u, physicsClientId=cid))]
+        fixed = spec.T_static is not None
+        live = p.normals in ("raycast", "geometry_raycast")
+
+        def convert(t, f, captured, link_poses):
+            rgba, zbuf, raw = captured
+            np.copyto(rgb[t], np.asarray(rgba, np.uint8).reshape(H, W, 4)[..., :3])
+            cams.linearise(zbuf, H, W, out=depth[t])
+            raw = np.asarray(raw, np.int32).reshape(H, W)
+            if want_normals and p.normals.startswith("geometry"):   # fills the clip's arrays
+                previous = None
+                if fixed and t > 0:     # reuse the unmoved bodies' normals of the last frame
+                    previous = (depth[t - 1], last[0], normal[t - 1], valid[t - 1])
+                    shapes.set_unmoved(static + [u for u in moving
+                                                 if f.bodies[u] == frames[t - 1].bodies[u]])
+                cams.normals_and_valid(cid, spec.K, poses[t], depth[t], raw, p.ray_threads,
+                                       p.normals, shapes, previous, out=(normal[t], valid[t]),
+                                       link_poses=link_poses)
+            elif want_normals:
+                normal[t], valid[t] = cams.normals_and_valid(cid, spec.K, poses[t], depth[t], raw,
+                                                             p.ray_threads, p.normals)
+            if seg is not None:
+                scene.instance_ids(raw, out=seg[t])
+            last[0] = raw
+
+        last = [None]
+        pending = []
+        for t, f in enumerate(frames):
             restore(cid, f.bodies)      # the robot is among the moving bodies
-            T = spec.T_static if spec.T_static is not None else cams.wrist_pose(*f.hand)
-            rgb, depth, raw = cams.render(cid, T, spec.K, spec.proj, p.width, p.height, light,
-                                          p.shadows)
-            normal, valid = cams.normals_and_valid(cid, spec.K, T, depth, raw, p.ray_threads,
-                                                   p.normals)
-            for k, v in zip(out, (rgb, depth, normal, scene.instance_ids(raw), valid, T)):
-                out[k].append(v)
-        normal_name = {"geometry": "pybullet_analytic_shapes_raycast_meshes",
-                       "raycast": "pybullet_raycast", "depth": "depth_to_normals"}[p.normals]
+            poses[t] = spec.T_static if fixed else cams.wrist_pose(*f.hand)
+            captured = cams.capture(cid, poses[t], spec.proj, W, H, light, p.shadows)
+            if live:
+                convert(t, f, captured, None)
+            else:
+                pending.append((t, f, captured, {k: link_pose(cid, *k) for k in moving_links}))
+        for job in pending:
+            convert(*job)
+        pending.clear()
+        normal_name = {"geometry": "pybullet_analytic_shapes_zbuffer_meshes",
+                       "geometry_raycast": "pybullet_analytic_shapes_raycast_meshes",
+                       "raycast": "pybullet_raycast", "depth": "depth_to_normals"}.get(p.normals)
+        provenance = {"depth": {"name": "pybullet_zbuffer"}, "rgb": {"name": "pybullet_tinyrenderer"}}
+        if want_normals:
+            provenance["normal"] = {"name": normal_name}
+        if seg is not None:
+            provenance["segmentation"] = {"name": "pybullet_segmentation_mask"}
         return CameraClip(
-            name=spec.name, rgb=np.stack(out["rgb"]), K=spec.K, T_world_cam=np.stack(out["T"]),
-            depth=np.stack(out["depth"]), depth_kind="metric", normal=np.stack(out["normal"]),
-            segmentation=np.stack(out["seg"]), segmentation_labels=dict(scene.labels),
-            valid=np.stack(out["valid"]),
-            provenance={"depth": {"name": "pybullet_zbuffer"}, "normal": {"name": normal_name},
-                        "rgb": {"name": "pybullet_tinyrenderer"},
-                        "segmentation": {"name": "pybullet_segmentation_mask"}})
+            name=spec.name, rgb=rgb, K=spec.K, T_world_cam=poses, depth=depth, depth_kind="metric",
+            normal=normal, segmentation=seg,
+            segmentation_labels=dict(scene.labels) if seg is not None else {}, valid=valid,
+            provenance=provenance)

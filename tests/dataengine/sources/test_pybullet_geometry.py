@@ -110,3 +110,52 @@ def test_wrist_camera_follows_the_hand(world):
     ee = snaps[0].ee[:3, 3]
     in_cam = geometry.transform_points(np.linalg.inv(a), ee[None])[0]
     assert in_cam[2] > 0   # the grasp point is in front of the wrist camera
+
+
+def test_robot_normals_from_the_zbuffer_follow_its_collision_hulls(world):
+    """Mesh links (the Panda) get z-buffer-difference normals; the ray-cast normals of its convex
+    collision hulls are a near but not exact reference (the hulls are not the drawn meshes)."""
+    robot, errs = world["robot"].uid, []
+    for spec, T, depth, raw in _views(world):
+        n_geo, valid = cameras.normals_and_valid(world["cid"], spec.K, T, depth, raw, mode="geometry")
+        n_ray, ok_ray = cameras.normals_and_valid(world["cid"], spec.K, T, depth, raw,
+                                                  mode="geometry_raycast")
+        on_robot = (raw & 0xFFFFFF) == robot
+        m = on_robot & valid & ok_ray
+        errs.append(_angle_deg(n_geo, n_ray)[m])
+        assert valid[on_robot].mean() > 0.8, spec.name
+        pts = geometry.backproject(depth, spec.K)
+        assert np.all(np.sum(n_geo * pts, -1)[on_robot] <= 1e-6)
+    errs = np.concatenate(errs)
+    # measured: about 12 deg median at this 64x48 size, 5-7 deg at 128-256 (docs/pybullet.md)
+    assert len(errs) > 100 and np.median(errs) < 20.0, np.median(errs)
+
+
+def test_reused_normals_of_a_fixed_camera_equal_recomputed_ones(world):
+    """A fixed camera's unchanged static pixels keep last frame's normals: the same as computing."""
+    from dataengine.sources.pybullet import normals
+    snaps, cid = world["run"].snapshots, world["cid"]
+    spec = world["cameras"][0]
+    cache = normals.ShapeCache(cid)
+    moving = world["run"].moving()
+    cache.set_unmoved([u for u in world["scene"].bodies.values() if u not in moving])
+    frames = []
+    for snap in (snaps[len(snaps) // 3], snaps[len(snaps) // 3 + 2]):
+        restore(cid, snap.bodies)
+        _, depth, raw = cameras.render(cid, spec.T_static, spec.K, spec.proj, W, H, ((0, 0, 1), (1, 1, 1)))
+        frames.append((depth, raw))
+    n0, v0 = normals.compute(cid, spec.K, spec.T_static, *frames[0], cache)
+    full = normals.compute(cid, spec.K, spec.T_static, *frames[1], cache)
+    reused = normals.compute(cid, spec.K, spec.T_static, *frames[1], cache,
+                             previous=(*frames[0], n0, v0))
+    np.testing.assert_array_equal(full[1], reused[1])
+    np.testing.assert_allclose(full[0], reused[0], atol=1e-6)
+
+
+def test_instance_ids_map_bodies_and_links(world):
+    scene = world["scene"]
+    robot = world["robot"].uid
+    raw = np.array([[-1, robot, robot + (5 << 24)], [scene.bodies["table"], 999, 0]], np.int32)
+    ids = scene.instance_ids(raw)
+    assert scene.labels[ids[0, 1]] == scene.labels[ids[0, 2]] == "robot"
+    assert scene.labels[ids[1, 0]] == "table" and ids[0, 0] == 0 and ids[1, 1] == 0
