@@ -60,8 +60,9 @@ class Scene:
         """The [uid, link + 1] -> instance id table behind instance_ids (built once per scene)."""
         if self._lut is None:
             uids = [u for u, _ in self._ids] or [0]
-            links = max([link for _, link in self._ids] + [0])
-            lut = np.zeros((max(uids) + 1, links + 2), np.int32)
+            # columns: link + 1 for every link a body can have (whole bodies fill every column)
+            links = max([p.getNumJoints(u, physicsClientId=self.cid) for u, _ in self._ids] + [63])
+            lut = np.zeros((max(uids) + 1, links + 1), np.int32)
             for (uid, link), iid in sorted(self._ids.items(), key=lambda kv: kv[0][1]):
                 if link == -2:
                     lut[uid, :] = iid            # whole body: every link
