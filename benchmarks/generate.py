@@ -1,13 +1,20 @@
 """Synthetic PyBullet suite: expert success per task, episodes/hour, frames/s, pipeline overhead.
 
-    python benchmarks/generate.py [--seeds 100] [--episodes 12] [--size 128] [--json PATH]
+    python benchmarks/generate.py [--seeds 100] [--episodes 12] [--recipe recipes/pybullet_suite.yaml]
+                                  [--jobs 2] [--json PATH] [--skip-success] [--skip-throughput]
 
 - success: each task's scripted expert over `--seeds` seeds (simulation only, first attempt, no
-  retries), the target being at least 95 % per task;
-- throughput: `PyBulletSource.episode()` (simulate, render RGB/depth/segmentation, geometric normals,
-  keyframes, Episode assembly) for `--episodes` episodes of the suite, beside the bare cost of the
-  same simulation plus `getCameraImage` for the same cameras and frames in the same run;
-- scaling: the same episodes on 2 worker processes against 1.
+  retries, no rendering), the target being at least 95 % per task; seeds run on `--jobs` processes.
+- throughput, all on the same episodes (the recipe's first `--episodes` (index, seed) units) in the
+  same run:
+  * bare: the expert's simulation (with the source's retries) + one `getCameraImage` per camera and
+    recorded frame, with exactly the source's arguments, and nothing else (no conversion);
+  * source: `PyBulletSource.episode()` in this process (render + depth, normals, segmentation,
+    episode assembly): the overhead the source itself adds;
+  * build: `dataengine.build.build` on the recipe with an episodes override, workers 1 and 2, into
+    temporary folders: everything (worker start-up, encoding, shards, manifest) included.
+  Wall-clock seconds are the headline; CPU seconds are printed beside them for bare and source,
+  because on a shared machine CPU time is the steadier measure of relative cost.
 Timings are printed, never asserted by tests.
 """
 
@@ -16,104 +23,204 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
-import pybullet as p
+import yaml
 
-from dataengine.sources.pybullet import PyBulletSource, sim
-from dataengine.sources.pybullet.controller import restore
-from dataengine.sources.pybullet.tasks import DEFAULT_TASKS, TASKS
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
-CAMERAS = ["front", "overhead", "wrist"]
+from dataengine.build import build, episode_counts  # noqa: E402
+from dataengine.plan import plan_units  # noqa: E402
+from dataengine.recipe import parse_recipe  # noqa: E402
+from dataengine.seeds import derive_seed  # noqa: E402
+from dataengine.sources.pybullet import PyBulletSource, cameras, sim  # noqa: E402
+from dataengine.sources.pybullet.controller import restore  # noqa: E402
+from dataengine.sources.pybullet.tasks import DEFAULT_TASKS, TASKS  # noqa: E402
+
+SUITE = ROOT / "recipes" / "pybullet_suite.yaml"
+SEED0 = 10_000
 
 
-def success_rates(seeds: int) -> dict:
-    src = PyBulletSource(PyBulletSource.Params(tasks=list(TASKS)), "bench")
+# -- success -----------------------------------------------------------------------------------
+def _success_one(job) -> tuple[str, int, bool, float]:
+    name, seed = job
+    src = _success_source()
+    t0 = time.process_time()
+    ok = bool(src._simulate(sim.client(), name, seed)["success"])
+    return name, seed, ok, time.process_time() - t0
+
+
+_SRC = None
+
+
+def _success_source():
+    global _SRC
+    if _SRC is None:
+        _SRC = PyBulletSource(PyBulletSource.Params(tasks=list(TASKS)), "bench")
+    return _SRC
+
+
+def success_rates(seeds: int, jobs: int, tasks=None) -> dict:
+    tasks = list(tasks or TASKS)
+    work = [(name, SEED0 + s) for name in tasks for s in range(seeds)]
+    if jobs > 1:
+        with mp.get_context("forkserver").Pool(jobs) as pool:
+            rows = pool.map(_success_one, work, chunksize=4)
+    else:
+        rows = list(map(_success_one, work))
     out = {}
-    for name in TASKS:
-        t0 = time.perf_counter()
-        ok = sum(src._simulate(sim.client(), name, 10_000 + s)["success"] for s in range(seeds))
-        out[name] = {"success_rate": ok / seeds, "seeds": seeds, "default": name in DEFAULT_TASKS,
-                     "sim_seconds_per_episode": (time.perf_counter() - t0) / seeds}
+    for name in tasks:
+        mine = [r for r in rows if r[0] == name]
+        failed = [r[1] for r in mine if not r[2]]
+        out[name] = {"success_rate": 1 - len(failed) / seeds, "seeds": seeds,
+                     "first_seed": SEED0, "failed_seeds": failed[:20],
+                     "default": name in DEFAULT_TASKS,
+                     "sim_cpu_seconds_per_episode": float(np.mean([r[3] for r in mine]))}
     return out
 
 
-def _params(size):
-    return PyBulletSource.Params(cameras=CAMERAS, height=size, width=size)
+# -- throughput ---------------------------------------------------------------------------------
+def suite_recipe(path: Path, episodes: int, workers: int):
+    data = yaml.safe_load(Path(path).read_text())
+    data["sources"] = [{**data["sources"][0], "episodes": episodes}]
+    data["executor"] = {"type": "local", "workers": workers}
+    data["on_error"] = "stop"
+    return parse_recipe(data, str(path))
 
 
-def bare(size, episodes) -> tuple[float, int]:
-    """Seconds and frames for: the expert's simulation + getCameraImage per camera and frame."""
-    src = PyBulletSource(_params(size), "bench")
-    cid, frames, t0 = sim.client(), 0, time.perf_counter()
-    for i in range(episodes):
-        w = src._simulate(cid, src.task_name(i), i)
-        snaps = w["run"].snapshots
-        idx = np.unique(np.linspace(0, len(snaps) - 1, min(src.params.max_frames, len(snaps))).round())
-        for k in idx.astype(int):
-            restore(cid, snaps[k].bodies)
-            for spec in w["cameras"]:
-                from dataengine.sources.pybullet import cameras
-                T = spec.T_static if spec.T_static is not None else cameras.wrist_pose(*snaps[k].hand)
-                p.getCameraImage(size, size, cameras.view_matrix(T), spec.proj,
-                                 renderer=p.ER_TINY_RENDERER, physicsClientId=cid)
+def units(recipe) -> list:
+    return plan_units(recipe, episode_counts(recipe))
+
+
+def bare(src: PyBulletSource, jobs) -> dict:
+    """The expert's simulation (with the source's retry rule) + getCameraImage per camera and frame."""
+    p = src.params
+    cid, frames, renders = sim.client(), 0, 0
+    w0, c0 = time.perf_counter(), time.process_time()
+    for u in jobs:
+        name = src.task_name(u.index)
+        for attempt in range(p.max_attempts):
+            seed = u.seed if attempt == 0 else derive_seed(u.seed, "attempt", attempt)
+            world = src._simulate(cid, name, seed)
+            if world["success"]:
+                break
+        snaps = world["run"].snapshots
+        pick = np.unique(np.linspace(0, len(snaps) - 1, min(p.max_frames, len(snaps))).round()
+                         .astype(int))
+        light = (world["look"].light_direction, world["look"].light_colour)
+        for k in pick:
+            f = snaps[k]
+            restore(cid, f.bodies)
+            for spec in world["cameras"]:
+                T = spec.T_static if spec.T_static is not None else cameras.wrist_pose(*f.hand)
+                cameras.capture(cid, T, spec.proj, p.width, p.height, light, p.shadows)
+                renders += 1
             frames += 1
-    return time.perf_counter() - t0, frames
+    return _row(time.perf_counter() - w0, time.process_time() - c0, len(jobs), frames, renders)
 
 
-def _episode(args):
-    size, i = args
-    ep = PyBulletSource(_params(size), "bench").episode(i, i)
-    return ep.num_frames
+def source(src: PyBulletSource, jobs) -> dict:
+    frames = renders = 0
+    w0, c0 = time.perf_counter(), time.process_time()
+    for u in jobs:
+        ep = src.episode(u.index, u.seed)
+        frames += ep.num_frames
+        renders += ep.num_frames * len(ep.cameras)
+    return _row(time.perf_counter() - w0, time.process_time() - c0, len(jobs), frames, renders)
 
 
-def pipeline(size, episodes, workers) -> tuple[float, int]:
-    t0 = time.perf_counter()
-    jobs = [(size, i) for i in range(episodes)]
-    if workers == 1:
-        frames = sum(map(_episode, jobs))
-    else:
-        with mp.get_context("spawn").Pool(workers) as pool:
-            frames = sum(pool.map(_episode, jobs, chunksize=1))
-    return time.perf_counter() - t0, frames
+def built(recipe_path: Path, episodes: int, workers: int) -> dict:
+    recipe = suite_recipe(recipe_path, episodes, workers)
+    with tempfile.TemporaryDirectory(prefix="bench_generate_") as tmp:
+        w0 = time.perf_counter()
+        summary = build(recipe, Path(tmp) / "out", progress=False)
+        wall = time.perf_counter() - w0
+    row = _row(wall, None, summary.episodes, None, summary.samples)
+    row.update(samples=summary.samples, bytes=summary.bytes, workers=workers)
+    return row
+
+
+def _row(wall, cpu, episodes, frames, renders) -> dict:
+    row = {"seconds": wall, "cpu_seconds": cpu, "episodes": episodes,
+           "episodes_per_hour": 3600 * episodes / wall}
+    if frames is not None:
+        row.update(frames=frames, frames_per_s=frames / wall, camera_frames=renders,
+                   camera_frames_per_s=renders / wall)
+    return row
+
+
+def throughput(recipe_path: Path, episodes: int) -> dict:
+    recipe = suite_recipe(recipe_path, episodes, 1)
+    params = PyBulletSource.Params(**recipe.sources[0].params)
+    jobs = units(recipe)
+    src = PyBulletSource(params, recipe.sources[0].name)
+    src.episode(jobs[0].index, jobs[0].seed)       # warm up (imports, URDF and texture cache)
+    out = {"recipe": str(recipe_path), "episodes": episodes, "cameras": params.cameras,
+           "resolution": [params.height, params.width], "max_frames": params.max_frames}
+    out["bare"] = bare(src, jobs)
+    out["source"] = source(src, jobs)
+    frames, renders = out["bare"]["frames"], out["bare"]["camera_frames"]
+    for workers in (1, 2):
+        row = built(recipe_path, episodes, workers)
+        row.update(frames=frames, frames_per_s=frames / row["seconds"], camera_frames=renders,
+                   camera_frames_per_s=renders / row["seconds"])
+        out[f"build_{workers}_worker{'s' if workers > 1 else ''}"] = row
+    b, s = out["bare"], out["source"]
+    out["source_overhead_vs_bare"] = s["seconds"] / b["seconds"] - 1
+    out["source_overhead_vs_bare_cpu"] = s["cpu_seconds"] / b["cpu_seconds"] - 1
+    out["overhead_vs_bare"] = out["build_1_worker"]["seconds"] / b["seconds"] - 1
+    out["speedup_2_workers"] = out["build_1_worker"]["seconds"] / out["build_2_workers"]["seconds"]
+    return out
+
+
+def print_tables(report: dict) -> None:
+    if "tasks" in report:
+        print(f"\n{'task':20s} {'success':>8s} {'seeds':>6s} {'sim CPU s/ep':>13s}")
+        for name, r in report["tasks"].items():
+            flag = "" if r["default"] else "  (experimental)"
+            print(f"{name:20s} {r['success_rate']:8.2f} {r['seeds']:6d} "
+                  f"{r['sim_cpu_seconds_per_episode']:13.2f}{flag}")
+    th = report.get("throughput")
+    if th:
+        print(f"\n{th['episodes']} episodes, cameras {', '.join(th['cameras'])}, "
+              f"{th['resolution'][0]}x{th['resolution'][1]}, <= {th['max_frames']} frames")
+        print(f"{'run':18s} {'wall s':>8s} {'CPU s':>8s} {'episodes/h':>11s} {'frames/s':>9s} "
+              f"{'cam-frames/s':>13s}")
+        for k in ("bare", "source", "build_1_worker", "build_2_workers"):
+            r = th[k]
+            cpu = f"{r['cpu_seconds']:8.1f}" if r.get("cpu_seconds") is not None else f"{'-':>8s}"
+            print(f"{k:18s} {r['seconds']:8.1f} {cpu} {r['episodes_per_hour']:11.0f} "
+                  f"{r['frames_per_s']:9.2f} {r['camera_frames_per_s']:13.1f}")
+        print(f"source overhead vs bare: {100 * th['source_overhead_vs_bare']:.0f} % wall, "
+              f"{100 * th['source_overhead_vs_bare_cpu']:.0f} % CPU")
+        print(f"build (1 worker) overhead vs bare: {100 * th['overhead_vs_bare']:.0f} % "
+              f"(target <= 15 %); 2 workers {th['speedup_2_workers']:.2f}x (target >= 1.8x)")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=100)
-    ap.add_argument("--episodes", type=int, default=len(DEFAULT_TASKS))
-    ap.add_argument("--size", type=int, default=128)
+    ap.add_argument("--tasks", nargs="*", help="success for these tasks only (default: all)")
+    ap.add_argument("--jobs", type=int, default=2, help="processes for the success rates")
+    ap.add_argument("--episodes", type=int, default=12)
+    ap.add_argument("--recipe", type=Path, default=SUITE)
     ap.add_argument("--json", dest="json_path")
     ap.add_argument("--skip-success", action="store_true")
+    ap.add_argument("--skip-throughput", action="store_true")
     a = ap.parse_args(argv)
-    report: dict = {"cameras": CAMERAS, "resolution": a.size}
+    report: dict = {}
     if not a.skip_success:
-        report["tasks"] = success_rates(a.seeds)
-        print(f"{'task':20s} {'success':>8s} {'s/episode':>10s}")
-        for name, r in report["tasks"].items():
-            flag = "" if r["default"] else "  (experimental)"
-            print(f"{name:20s} {r['success_rate']:8.2f} {r['sim_seconds_per_episode']:10.2f}{flag}")
-    tb, fb = bare(a.size, a.episodes)
-    t1, f1 = pipeline(a.size, a.episodes, 1)
-    t2, f2 = pipeline(a.size, a.episodes, 2)
-    report["throughput"] = {
-        "episodes": a.episodes,
-        "bare": {"seconds": tb, "frames_per_s": fb / tb, "episodes_per_hour": 3600 * a.episodes / tb},
-        "pipeline_1_worker": {"seconds": t1, "frames_per_s": f1 / t1,
-                              "episodes_per_hour": 3600 * a.episodes / t1},
-        "pipeline_2_workers": {"seconds": t2, "frames_per_s": f2 / t2,
-                               "episodes_per_hour": 3600 * a.episodes / t2},
-        "overhead_vs_bare": t1 / tb - 1, "speedup_2_workers": t1 / t2,
-    }
-    th = report["throughput"]
-    for k in ("bare", "pipeline_1_worker", "pipeline_2_workers"):
-        print(f"{k:20s} {th[k]['episodes_per_hour']:9.0f} episodes/h {th[k]['frames_per_s']:7.2f} frames/s")
-    print(f"overhead vs bare {100 * th['overhead_vs_bare']:.0f} %  (target <= 15 %); "
-          f"2 workers {th['speedup_2_workers']:.2f}x (target >= 1.8x)")
+        report["tasks"] = success_rates(a.seeds, a.jobs, a.tasks)
+    if not a.skip_throughput:
+        report["throughput"] = throughput(a.recipe, a.episodes)
+    print_tables(report)
     if a.json_path:
-        with open(a.json_path, "w") as f:
-            json.dump(report, f, indent=2)
+        Path(a.json_path).write_text(json.dumps(report, indent=2))
     return 0
 
 
