@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
-import cv2
 import numpy as np
 import torch
 from torch.utils.data import IterableDataset, get_worker_info
@@ -168,10 +167,6 @@ class ClipDataset(IterableDataset):
         return refs
 
     def __iter__(self) -> Iterator[dict[str, Any]]:
-        if get_worker_info() is not None:
-            # DataLoader workers already share the cores: OpenCV's own thread pool per worker only
-            # oversubscribes them (torch is set to one thread per worker by the DataLoader).
-            cv2.setNumThreads(1)
         part, parts = self._part()
         items = self._read(partition(self.epoch_shards(), part, parts), part, parts)
         items = (x for x in (self._decode(url, key, m) for url, key, m in items) if x is not None)
