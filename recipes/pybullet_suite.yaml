@@ -6,7 +6,7 @@ seed: 0
 sources:
   - name: panda
     type: pybullet
-    episodes: 110                     # 10 per task (11 tasks, round-robin)
+    episodes: 120                     # 10 per task (12 tasks, round-robin)
     params:
       cameras: [front, overhead, left_shoulder, right_shoulder, wrist]
       height: 256

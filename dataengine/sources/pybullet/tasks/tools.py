@@ -60,20 +60,20 @@ class SweepToDustpan(Task):
 
 class WaterPlants(Task):
     name = "water_plants"
-    description = ("Pick up the watering cup and pour its water over the plant pot "
-                   "(experimental: the expert's tilt is not yet reliable; not in the default list).")
-    experimental = True
+    description = "Pick up the watering cup from the side and pour its water into the plant pot."
     instructions = ("water the plant", "pour the water into the plant pot", "water the plants",
                     "pour the cup over the plant")
-    TILT = 1.9   # radians about world -y: the mouth turns towards -x (the pot, nearer the robot)
+    TILT = 1.95          # radians of wrist roll (about the horizontal approach axis) when pouring
+    CUP_X, CUP_Y = (-0.02, 0.05), (-0.15, 0.15)
+    POT_X, POT_Y = (0.1, 0.18), (-0.15, 0.15)
 
     def build(self):
         self.inner, self.h = 0.024, 0.07
-        xy = self.place(0.05, (-0.1, -0.04), (-0.12, 0.12))
+        xy = self.place(0.05, self.CUP_X, self.CUP_Y)
         self.cup = self.scene.compound("cup", open_box_parts(self.inner, self.inner, self.h, 0.006),
                                        (*xy, 0), self.colour((0.2, 0.4, 0.85, 1)), mass=0.15)
         self.pot_inner, self.pot_h = 0.07, 0.05
-        self.pot_xy = self.place(0.09, (0.1, 0.16), (-0.12, 0.12))
+        self.pot_xy = self.place(0.1, self.POT_X, self.POT_Y)
         self.pot = self.scene.compound("plant_pot", open_box_parts(self.pot_inner, self.pot_inner, self.pot_h, 0.008),
                                        (*self.pot_xy, 0), self.colour((0.55, 0.3, 0.2, 1)))
         self.water = []
@@ -84,19 +84,30 @@ class WaterPlants(Task):
         self.robot.graspable = [(self.cup, -1, False)]
 
     def expert(self, run):
+        """Side grasp (approach along +x, fingers on the cup's +-y walls), lift, then roll the wrist
+        (joint 7 does most of it) so the mouth turns sideways and down over the pot."""
+        side = Rotation.from_euler("y", np.pi / 2)          # hand z = world +x, fingers along y
         c = self.pos(self.cup)
-        grasp = c + np.array([self.inner + 0.003, 0, self.h - 0.012])
-        skills.pick(run, grasp, np.pi / 2, lift=0.2)
-        # where the cup's mouth sits in the hand frame, to put the mouth over the pot when tilted
+        grasp = c + np.array([0.0, 0.0, self.h - 0.022])
+        o = side.as_quat()
+        run.move(grasp + [-0.12, 0, 0.06], o)
+        run.move(grasp + [-0.12, 0, 0], o, speed=0.2)
+        run.move(grasp, o, speed=0.15)
+        run.gripper(True)
+        run.hold(10)
+        run.move(grasp + [0, 0, 0.15], o, speed=0.2)
         ee_pos, ee_orn = run.robot.ee_pose()
         mouth_in_ee = Rotation.from_quat(ee_orn).inv().apply(self.pos(self.cup) + [0, 0, self.h] - ee_pos)
-        tilted = Rotation.from_rotvec([0, self.TILT, 0]) * Rotation.from_quat(top_down(np.pi / 2))
-        over = np.array([*self.pot_xy, self.pot_h + 0.1])
-        start = over - tilted.apply(mouth_in_ee)
-        run.move(start + [-0.05, 0, 0.05], speed=0.3)
-        run.move(start, tilted.as_quat(), speed=0.2, ang_speed=1.5)
-        run.hold(90)
-        run.move(start + [-0.05, 0, 0.05], top_down(np.pi / 2), speed=0.2, ang_speed=1.5)
+        # roll so that the mouth turns to +y: joint 7 then turns away from its upper limit, which
+        # the side grasp leaves it near (the cup is held on the pot's -y side when pouring)
+        sign = -1.0
+        tilted = Rotation.from_rotvec([sign * self.TILT, 0, 0]) * side
+        mouth = np.array([*self.pot_xy, self.pot_h + 0.06])
+        start = mouth - tilted.apply(mouth_in_ee)
+        run.move(start + [0, sign * 0.06, 0.06], o, speed=0.2)
+        run.move(start, tilted.as_quat(), speed=0.1, ang_speed=1.2)
+        run.hold(120)
+        run.move(start + [0, sign * 0.06, 0.06], o, speed=0.15, ang_speed=1.2)
 
     def poured(self) -> int:
         n = 0
