@@ -1,8 +1,9 @@
 """Loader throughput: frames/s delivered to a consumer for RGB+depth+normal clips.
 
-Compares `open_dataset` (through a torch DataLoader with 0 and 2 workers) against reading the same
-tar members with plain `tarfile` and decoding them with OpenCV in the same run (1 process and
-2 processes), at 128x128 and 256x256. Usage:
+Compares `open_dataset` (through a torch DataLoader with 0 and 2 workers, batches of 4 clips)
+against reading the same tar members with plain `tarfile` and decoding them with OpenCV/numpy into
+the same arrays in the same run (1 process; and a 2-process pool sending decoded arrays back), at 128x128 and 256x256. The ratio is
+the cost of everything the loader adds (partitioning, tensors, batching, worker transport). Usage:
 
     python benchmarks/loader.py [--clips 96] [--frames 8] [--json out.json]
 """
@@ -39,34 +40,53 @@ def make_dataset(root: Path, res: int, clips: int, frames: int) -> Path:
     return out
 
 
+def plain_samples(path: str):
+    """The baseline: tarfile + OpenCV + numpy decoding a shard's members into the same arrays a
+    consumer gets (RGB order uint8, float32 depth in metres, float32 unit normals), with no
+    framework: no partitioning, shuffling, frame selection, tensors or batching."""
+    key, members = None, {}
+    with tarfile.open(path, "r|") as tar:
+        for info in tar:
+            k, _, suffix = info.name.partition(".")
+            if k != key and members:
+                yield _plain_decode(members)
+                members = {}
+            key, members[suffix] = k, tar.extractfile(info).read()
+    if members:
+        yield _plain_decode(members)
+
+
+def _plain_decode(m: dict) -> dict:
+    meta = json.loads(m["meta.json"])
+    imread = lambda b: cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_UNCHANGED)  # noqa: E731
+    rgb = cv2.cvtColor(imread(m["rgb.png"]), cv2.COLOR_BGR2RGB)
+    q = imread(m["depth.png"]).astype(np.float32)
+    depth = np.where(q > 0, meta["depth"]["offset"] + (q - 1) * meta["depth"]["step"], 0).astype(np.float32)
+    normal = cv2.cvtColor(imread(m["normal.png"]), cv2.COLOR_BGR2RGB).astype(np.float32) * (2 / 65535) - 1
+    return {"rgb": rgb, "depth": depth, "normal": normal, "frames": meta["num_frames"]}
+
+
 def plain_read(paths: list[str]) -> int:
-    """Read + decode rgb/depth/normal members with tarfile and OpenCV; returns frames decoded."""
-    frames = 0
-    for path in paths:
-        with tarfile.open(path, "r|") as tar:
-            for info in tar:
-                data = tar.extractfile(info).read()
-                name = info.name.split(".", 1)[1]
-                if name in ("rgb.png", "depth.png", "normal.png"):
-                    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
-                    if name == "normal.png":
-                        img.astype(np.float32)
-                elif name == "meta.json":
-                    frames += json.loads(data)["num_frames"]
-    return frames
+    return sum(s["frames"] for p in paths for s in plain_samples(p))
+
+
+def _plain_shard(path: str) -> list[dict]:
+    return list(plain_samples(path))
 
 
 def time_plain(shards: list[str], workers: int, repeats: int) -> float:
-    """Best frames/s of `repeats` passes; worker processes are started (and warmed) before timing."""
+    """Best frames/s of `repeats` passes. With workers, a process pool decodes whole shards and
+    sends the arrays back to this process (pickled), the plain way to feed one consumer; the pool
+    is started and warmed before timing."""
     best = 0.0
     pool = mp.get_context("forkserver").Pool(workers) if workers else None
     try:
         if pool:
-            pool.map(plain_read, [shards[:1]] * workers)
+            pool.map(_plain_shard, shards[:workers])
         for _ in range(repeats):
             t0 = time.perf_counter()
             if pool:
-                frames = sum(pool.map(plain_read, [shards[i::workers] for i in range(workers)]))
+                frames = sum(s["frames"] for batch in pool.imap_unordered(_plain_shard, shards) for s in batch)
             else:
                 frames = plain_read(shards)
             best = max(best, frames / (time.perf_counter() - t0))
