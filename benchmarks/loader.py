@@ -1,9 +1,10 @@
 """Loader throughput: frames/s delivered to a consumer for RGB+depth+normal clips.
 
 Compares `open_dataset` (through a torch DataLoader with 0 and 2 workers, batches of 4 clips)
-against reading the same tar members with plain `tarfile` and decoding them with OpenCV/numpy into
-the same arrays in the same run (1 process; and a 2-process pool sending decoded arrays back), at 128x128 and 256x256. The ratio is
-the cost of everything the loader adds (partitioning, tensors, batching, worker transport). Usage:
+against reading the same tar members with plain `tarfile` and decoding them with OpenCV/numpy
+into the same arrays in the same run (in one process; with 2 workers, a 2-process pool sending the
+decoded arrays back), at 128x128 and 256x256. The ratio is the cost of everything the loader adds
+(partitioning, tensors, batching, worker transport). Usage:
 
     python benchmarks/loader.py [--clips 96] [--frames 8] [--json out.json]
 """
