@@ -176,8 +176,9 @@ class PyBulletSource:
         shapes = world.setdefault("shapes", ShapeCache(cid))
         moving = world["run"].moving()
         static = [u for u in scene.bodies.values() if u not in moving]
-        moving_links = [(u, link) for u in moving if not shapes.has_mesh(u)
-                        for link in range(-1, pybullet.getNumJoints(u, physicsClientId=cid))]
+        moving_links = [(u, link) for u in moving                  # primitive links that move
+                        for link in range(-1, pybullet.getNumJoints(u, physicsClientId=cid))
+                        if shapes.get(u, link) is not None]
         fixed = spec.T_static is not None
         live = p.normals in ("raycast", "geometry_raycast")
 
