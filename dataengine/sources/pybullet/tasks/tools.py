@@ -6,7 +6,6 @@ import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation
 
-from ..robot import top_down
 from . import skills
 from .base import Task
 from .pick import open_box_parts
