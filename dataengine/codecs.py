@@ -89,8 +89,11 @@ def decode_depth_png(data: bytes, num_frames: int, offset: float, step: float):
 def encode_normal_png(normal: np.ndarray) -> bytes:
     """Unit normals [T,H,W,3] in [-1,1] -> 16-bit RGB PNG, q = round((n+1)/2*65535); a zero
     (invalid) normal becomes q = 32768 and decodes to a vector of length < 1e-4."""
-    q = np.rint((np.clip(normal, -1, 1).astype(np.float64) + 1) * 0.5 * Q_MAX)
-    return encode_png(q.astype(np.uint16))
+    # float32 is exact enough (q needs 17 bits of a 24-bit mantissa) and half the cost of float64.
+    q = np.clip(normal, -1, 1).astype(np.float32)
+    q += np.float32(1)
+    q *= np.float32(0.5 * Q_MAX)
+    return encode_png(np.rint(q, out=q).astype(np.uint16))
 
 
 def decode_normal_png(data: bytes, num_frames: int) -> np.ndarray:
