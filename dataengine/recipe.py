@@ -156,32 +156,25 @@ def parse_recipe(data: Any, path: str = "<recipe>") -> Recipe:
 
 
 def _validate_plugins(recipe: Recipe, path: str) -> Recipe:
-    from .plugins import load_class
-
-    sources = []
-    for i, src in enumerate(recipe.sources):
-        cls = _load(load_class, "source", src.type, path, f"sources[{i}].type")
-        try:
-            params = cls.Params.model_validate(src.params)
-        except ValidationError as exc:
-            _raise_validation(path, exc, ("sources", i, "params"))
-        sources.append(src.model_copy(update={"params": params.model_dump(mode="json")}))
-    annotators = []
-    for i, ann in enumerate(recipe.annotators):
-        cls = _load(load_class, "annotator", ann.type, path, f"annotators[{i}].type")
-        try:
-            params = cls.Params.model_validate(ann.params)
-        except ValidationError as exc:
-            _raise_validation(path, exc, ("annotators", i, "params"))
-        annotators.append(ann.model_copy(update={"params": params.model_dump(mode="json")}))
+    """Each source's and annotator's params validated (defaults filled in) by its own Params model."""
+    sources = [_resolved(cfg, "source", "sources", i, path) for i, cfg in enumerate(recipe.sources)]
+    annotators = [_resolved(cfg, "annotator", "annotators", i, path)
+                  for i, cfg in enumerate(recipe.annotators)]
     return recipe.model_copy(update={"sources": sources, "annotators": annotators})
 
 
-def _load(load_class, kind, type_name, path, loc):
+def _resolved(cfg, kind: str, key: str, index: int, path: str):
+    from .plugins import load_class
+
     try:
-        return load_class(kind, type_name)
+        cls = load_class(kind, cfg.type)
     except InputError as exc:
-        raise RecipeError(f"{path}: {loc}: {exc}") from exc
+        raise RecipeError(f"{path}: {key}[{index}].type: {exc}") from exc
+    try:
+        params = cls.Params.model_validate(cfg.params)
+    except ValidationError as exc:
+        _raise_validation(path, exc, (key, index, "params"))
+    return cfg.model_copy(update={"params": params.model_dump(mode="json")})
 
 
 def load_recipe(path: str | Path, overrides: dict[str, Any] | None = None) -> Recipe:
