@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import traceback
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from typing import Any, Iterable, Iterator
 
@@ -121,7 +122,12 @@ class CheckEpisodes(EpisodeStep):
 
 
 class EncodeSamples(EpisodeStep):
-    """Episode -> its list of samples (one per camera), all encoded before any is passed on."""
+    """Episode -> its list of samples (one per camera), all encoded before any is passed on.
+
+    Encoding runs on one helper thread, one episode behind the source: PNG/H.264 encoding mostly
+    releases the GIL, so it overlaps the simulator or decoder producing the next episode instead
+    of adding to it. Output order and bytes are unchanged; at most two episodes are in memory.
+    """
 
     name = "encode"
 
@@ -129,20 +135,43 @@ class EncodeSamples(EpisodeStep):
         self.encoding = encoding
         self.provenance = provenance          # source name -> the provenance its samples carry
 
-    def process(self, ep: Episode, ctx: TaskContext) -> list[dict]:
+    def run(self, items: Iterable, ctx: TaskContext) -> Iterator:
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="encode") as pool:
+            pending = None
+            for ep in items:
+                future = pool.submit(self.encode, ep, ctx.task.split)
+                if pending is not None:
+                    yield from self._collect(*pending, ctx)
+                pending = (ep, future)
+            if pending is not None:
+                yield from self._collect(*pending, ctx)
+
+    def _collect(self, ep: Episode, future, ctx: TaskContext) -> Iterator[list[dict]]:
+        try:
+            samples, depth, modalities = future.result()
+        except Exception as exc:  # noqa: BLE001 - handed to the error policy like any step error
+            self._fail(ep, exc, ctx)
+            return
+        for kind, st in depth:   # stats are merged here, on the task's thread: no shared writes
+            ctx.depth[kind] = merge_depth(ctx.depth.get(kind), st)
+        for m in modalities:
+            ctx.count(f"modality:{m}")
+        ctx.count("episodes")
+        ctx.count("frames", ep.num_frames * len(ep.cameras))
+        yield samples
+
+    def encode(self, ep: Episode, split: str):
+        """(samples, [(depth kind, stats)], [modality per camera]); pure, safe on any thread."""
         prov = self.provenance[ep.source]
-        samples = [encode_clip(ep, cam, ctx.task.split, self.encoding, prov) for cam in ep.cameras]
+        samples = [encode_clip(ep, cam, split, self.encoding, prov) for cam in ep.cameras]
+        depth, modalities = [], []
         for cam in ep.cameras:
             if cam.depth is not None:
                 valid = cam.valid if cam.valid is not None else cam.depth > 0
-                s = depth_stats(cam.depth, valid, cam.depth_kind)
-                ctx.depth[cam.depth_kind] = merge_depth(ctx.depth.get(cam.depth_kind), s)
-            for m in ("rgb", "depth", "normal", "flow", "segmentation", "valid"):
-                if getattr(cam, m) is not None:
-                    ctx.count(f"modality:{m}")
-        ctx.count("episodes")
-        ctx.count("frames", ep.num_frames * len(ep.cameras))
-        return samples
+                depth.append((cam.depth_kind, depth_stats(cam.depth, valid, cam.depth_kind)))
+            modalities += [m for m in ("rgb", "depth", "normal", "flow", "segmentation", "valid")
+                           if getattr(cam, m) is not None]
+        return samples, depth, modalities
 
 
 class WriteShards:
