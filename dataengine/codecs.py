@@ -15,15 +15,25 @@ import numpy as np
 DEPTH_METRIC_STEP_M = 1e-4   # 0.1 mm quantisation step: error <= 0.05 mm
 Q_MAX = 65535                # uint16; q = 0 marks an invalid pixel
 
+# PNG row filters. libpng's default tries all five per row; one fixed filter halves the encoding
+# time at about the same size (256x256 suite frames, docs/format.md): SUB for images, depth and
+# masks, UP for normals (smooth along columns as much as rows). Any PNG reader decodes any filter.
+# OpenCV before 4.10 has no filter option and keeps its default.
+FILTER_SUB = getattr(cv2, "IMWRITE_PNG_FILTER_SUB", None)
+FILTER_UP = getattr(cv2, "IMWRITE_PNG_FILTER_UP", None)
 
-def encode_png(frames: np.ndarray, level: int = 1) -> bytes:
+
+def encode_png(frames: np.ndarray, level: int = 1, png_filter: int | None = FILTER_SUB) -> bytes:
     """[T,H,W] or [T,H,W,C] uint8/uint16 frames -> one tall PNG. Channel order is kept as given
     (RGB stays RGB in the file: OpenCV's BGR default is undone here)."""
     T, H, W = frames.shape[:3]
-    img = frames.reshape(T * H, W, *frames.shape[3:])
+    img = np.ascontiguousarray(frames).reshape(T * H, W, *frames.shape[3:])
     if img.ndim == 3 and img.shape[2] == 3:
-        img = img[..., ::-1]
-    ok, buf = cv2.imencode(".png", np.ascontiguousarray(img), [cv2.IMWRITE_PNG_COMPRESSION, level])
+        img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)   # one SIMD pass (a [..., ::-1] copy is slower)
+    params = [cv2.IMWRITE_PNG_COMPRESSION, level]
+    if png_filter is not None and hasattr(cv2, "IMWRITE_PNG_FILTER"):
+        params += [cv2.IMWRITE_PNG_FILTER, png_filter]
+    ok, buf = cv2.imencode(".png", img, params)
     if not ok:
         raise ValueError(f"PNG encoding failed for frames of shape {frames.shape}")
     return buf.tobytes()
@@ -70,8 +80,14 @@ def depth_quantisation(depth: np.ndarray, valid: np.ndarray, kind: str) -> tuple
 
 
 def encode_depth_png(depth: np.ndarray, valid: np.ndarray, offset: float, step: float) -> bytes:
-    q = np.where(valid, np.rint((depth.astype(np.float64) - offset) / step) + 1, 0)
-    return encode_png(np.clip(q, 0, Q_MAX).astype(np.uint16))
+    q = depth.astype(np.float64)            # float64: exact rounding to the 0.1 mm step
+    q -= offset
+    q /= step
+    np.rint(q, out=q)
+    q += 1
+    np.clip(q, 0, Q_MAX, out=q)
+    q[~valid] = 0
+    return encode_png(q.astype(np.uint16))
 
 
 def decode_depth_png(data: bytes, num_frames: int, offset: float, step: float):
@@ -90,10 +106,10 @@ def encode_normal_png(normal: np.ndarray) -> bytes:
     """Unit normals [T,H,W,3] in [-1,1] -> 16-bit RGB PNG, q = round((n+1)/2*65535); a zero
     (invalid) normal becomes q = 32768 and decodes to a vector of length < 1e-4."""
     # float32 is exact enough (q needs 17 bits of a 24-bit mantissa) and half the cost of float64.
-    q = np.clip(normal, -1, 1).astype(np.float32)
+    q = np.clip(normal, -1, 1, out=np.empty(normal.shape, np.float32), casting="same_kind")
     q += np.float32(1)
     q *= np.float32(0.5 * Q_MAX)
-    return encode_png(np.rint(q, out=q).astype(np.uint16))
+    return encode_png(np.rint(q, out=q).astype(np.uint16), png_filter=FILTER_UP)
 
 
 def decode_normal_png(data: bytes, num_frames: int) -> np.ndarray:
