@@ -35,6 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dataengine.build import build, episode_counts  # noqa: E402
+from dataengine.memory import retain_freed_memory  # noqa: E402
 from dataengine.plan import plan_units  # noqa: E402
 from dataengine.recipe import parse_recipe  # noqa: E402
 from dataengine.seeds import derive_seed  # noqa: E402
@@ -155,6 +156,7 @@ def _row(wall, cpu, episodes, frames, renders) -> dict:
 
 
 def throughput(recipe_path: Path, episodes: int) -> dict:
+    retain_freed_memory()   # as build workers do (dataengine/memory.py): bare is measured at its best
     recipe = suite_recipe(recipe_path, episodes, 1)
     params = PyBulletSource.Params(**recipe.sources[0].params)
     jobs = units(recipe)

@@ -80,14 +80,13 @@ def depth_quantisation(depth: np.ndarray, valid: np.ndarray, kind: str) -> tuple
 
 
 def encode_depth_png(depth: np.ndarray, valid: np.ndarray, offset: float, step: float) -> bytes:
-    q = depth.astype(np.float64)            # float64: exact rounding to the 0.1 mm step
-    q -= offset
-    q /= step
-    np.rint(q, out=q)
-    q += 1
-    np.clip(q, 0, Q_MAX, out=q)
+    # One SIMD pass: q = saturate(round(d / step + 1 - offset / step)), in float64 so that the
+    # rounding to the 0.1 mm step is exact for float32 depths.
+    d = np.ascontiguousarray(depth, np.float64).reshape(-1, depth.shape[-1])
+    q = cv2.addWeighted(d, 1.0 / step, d, 0.0, 1.0 - offset / step, dtype=cv2.CV_16U)
+    q = q.reshape(depth.shape)
     q[~valid] = 0
-    return encode_png(q.astype(np.uint16))
+    return encode_png(q)
 
 
 def decode_depth_png(data: bytes, num_frames: int, offset: float, step: float):
@@ -105,11 +104,12 @@ def decode_depth_png(data: bytes, num_frames: int, offset: float, step: float):
 def encode_normal_png(normal: np.ndarray) -> bytes:
     """Unit normals [T,H,W,3] in [-1,1] -> 16-bit RGB PNG, q = round((n+1)/2*65535); a zero
     (invalid) normal becomes q = 32768 and decodes to a vector of length < 1e-4."""
-    # float32 is exact enough (q needs 17 bits of a 24-bit mantissa) and half the cost of float64.
-    q = np.clip(normal, -1, 1, out=np.empty(normal.shape, np.float32), casting="same_kind")
-    q += np.float32(1)
-    q *= np.float32(0.5 * Q_MAX)
-    return encode_png(np.rint(q, out=q).astype(np.uint16), png_filter=FILTER_UP)
+    # One SIMD pass (multiply, add, round, saturate to [0, 65535]); float32 is exact enough: q
+    # needs 17 bits of a 24-bit mantissa.
+    n = np.ascontiguousarray(normal, np.float32)
+    flat = n.reshape(-1, n.shape[-2], 3)
+    q = cv2.addWeighted(flat, 0.5 * Q_MAX, flat, 0.0, 0.5 * Q_MAX, dtype=cv2.CV_16U)
+    return encode_png(q.reshape(normal.shape), png_filter=FILTER_UP)
 
 
 def decode_normal_png(data: bytes, num_frames: int) -> np.ndarray:

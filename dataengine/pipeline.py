@@ -23,6 +23,7 @@ from .annotators import make_annotator
 from .episode import Episode
 from .errors import BuildError, DataEngineError, InputError
 from .format import Encoding, encode_clip
+from .memory import retain_freed_memory
 from .plan import Task, Unit
 from .recipe import Recipe
 from .shards import ShardWriter
@@ -238,6 +239,7 @@ def run_task(recipe: Recipe, task: Task, root: str) -> TaskResult:
     """Run the pipeline over one task and leave its completion record. Pure in (recipe, task)."""
     from .store import make_store
 
+    retain_freed_memory()   # the episodes of this task reuse the pages of the previous one
     ctx = TaskContext(task, make_store(root), recipe.on_error)
     items: Iterable = iter(task.units)
     for step in build_steps(recipe):
