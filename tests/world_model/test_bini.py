@@ -96,6 +96,38 @@ def test_multigrid_solves_a_masked_laplacian():
     assert np.linalg.norm(L @ x - b) <= 1e-8 * np.linalg.norm(b) and it < 60
 
 
+def _random_laplacian(g, seed):
+    rng = np.random.default_rng(seed)
+    return laplacian(g, rng.uniform(0.01, 1, g.edges["u"][0].size),
+                     rng.uniform(0.01, 1, g.edges["v"][0].size), np.full(g.n, 1e-3))
+
+
+def test_multigrid_refresh_equals_galerkin_products_of_the_new_matrix():
+    mask = np.ones((36, 44), bool)
+    mask[5:25, 10:12] = False
+    g = build_graph(mask)
+    mg = GridMultigrid(_random_laplacian(g, 0), g.rows, g.cols, coarsest=20)
+    assert len(mg.levels) >= 3
+    L1 = _random_laplacian(g, 1)
+    mg.refresh(L1)
+    A = L1.astype(np.float64)
+    for lev, nxt in zip(mg.levels[:-1], mg.levels[1:]):
+        assert np.allclose(lev.A.toarray(), A.toarray(), rtol=1e-5, atol=1e-6)
+        A = lev.R.astype(np.float64) @ A @ lev.P.astype(np.float64)   # the same aggregates
+    assert np.allclose(mg.levels[-1].A.toarray(), A.toarray(), rtol=1e-5, atol=1e-6)
+    b = np.random.default_rng(2).normal(size=g.n)
+    x, it = pcg(L1, b, np.zeros(g.n), mg, rtol=1e-8)
+    assert np.linalg.norm(L1 @ x - b) <= 1e-8 * np.linalg.norm(b) and it < 60
+
+
+def test_multigrid_refresh_refuses_another_pattern():
+    g = build_graph(np.ones((20, 20), bool))
+    mg = GridMultigrid(_random_laplacian(g, 0), g.rows, g.cols, coarsest=10)
+    other = build_graph(np.ones((20, 21), bool))
+    with pytest.raises(ValueError, match="pattern"):
+        mg.refresh(_random_laplacian(other, 0))
+
+
 def test_shapes_are_checked():
     with pytest.raises(ValueError):
         bini(np.zeros((H, W, 2)), np.ones((H, W), bool), K)

@@ -1,11 +1,13 @@
 """Aggregation multigrid on the pixel grid, used as a preconditioner for conjugate gradients.
 
 Aggregates are the strongly connected parts of 2x2 pixel blocks (the grid gives the geometry; the
-strength test keeps depth discontinuities apart); on the finest level the prolongator is smoothed by
-one damped-Jacobi step (smoothed aggregation; deeper smoothing fills the coarse matrices in),
-coarse operators are Galerkin products P^T A P. A symmetric V-cycle (damped Jacobi before and after,
-a dense Cholesky solve at the bottom) is an SPD preconditioner, so PCG stays valid even when the
-hierarchy was built for an earlier IRLS iterate: that reuse is what makes repeated solves cheap.
+strength test keeps depth discontinuities apart); prolongators are piecewise constant, coarse
+operators are Galerkin products P^T A P. Because P is 0/1, P^T A P is a sum of A's entries per pair of
+aggregates: its pattern and an entry map are computed once, and refresh() recomputes every level for
+new values of A (the next IRLS iterate, same pattern) with one bincount per level. A symmetric
+V-cycle (damped Jacobi before and after, over-corrected coarse correction, a dense Cholesky solve at
+the bottom) is an SPD preconditioner, so PCG stays valid even with aggregates chosen for an earlier
+IRLS iterate: the solver keeps them and re-aggregates only when a solve gets slow.
 """
 
 from __future__ import annotations
@@ -53,14 +55,36 @@ def _jacobi_scale(A: sp.csr_matrix, omega: float) -> np.ndarray:
     return omega / np.where(d > 0, d, 1.0)
 
 
+def _galerkin_map(A: sp.csr_matrix, agg: np.ndarray, nc: int):
+    """Coarse pattern of P^T A P for the piecewise-constant prolongator of `agg`, and the map from
+    each stored entry of A to its coarse entry: P^T A P = (sum of A's entries per aggregate pair),
+    so later values need one bincount, not a sparse product (the pattern of A is fixed)."""
+    rows = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
+    key = agg[rows].astype(np.int64) * nc + agg[A.indices]
+    ukey, inv = np.unique(key, return_inverse=True)
+    Ac = sp.csr_matrix((np.zeros(ukey.size), (ukey // nc, ukey % nc)), shape=(nc, nc))
+    # csr_matrix from COO sorts by (row, col) = by key: entry k of Ac.data is ukey[k]
+    return Ac, inv.astype(np.int64)
+
+
 class GridMultigrid:
-    """V-cycle preconditioner for an SPD matrix A on grid nodes at (rows, cols)."""
+    """V-cycle preconditioner for an SPD matrix A on grid nodes at (rows, cols).
+
+    smooth_levels=0 (default): plain aggregation, whose coarse operators refresh() recomputes for
+    new values of A in the same sparsity pattern with one bincount per level, keeping the
+    aggregates. smooth_levels > 0 smooths the prolongators (fewer CG iterations per solve, but every
+    new A needs a full rebuild: slower overall in IRLS). Plain aggregation under-corrects smooth
+    errors; over_correction scales the coarse-grid correction (Blaheta's remedy; 1.4 was best of
+    1.0-2.0 on DiLiGenT: 5-10 % fewer CG iterations). Values in (0, 2) keep the two-grid cycle convergent."""
 
     def __init__(self, A: sp.csr_matrix, rows: np.ndarray, cols: np.ndarray, coarsest: int = 300,
-                 smooth_levels: int = 1, omega: float = 2.0 / 3.0, sweeps: int = 1,
-                 theta: float = 0.05, max_levels: int | None = None, dtype=np.float32):
-        self.sweeps, self.omega, self.dtype = sweeps, omega, dtype
+                 smooth_levels: int = 0, omega: float = 2.0 / 3.0, sweeps: int = 1,
+                 theta: float = 0.05, max_levels: int | None = None, dtype=np.float32,
+                 over_correction: float = 1.4):
+        self.sweeps, self.omega, self.dtype, self.coarsest = sweeps, omega, dtype, coarsest
+        self.over = dtype(over_correction)
         self.levels: list[_Level] = []
+        self._maps: list[np.ndarray] | None = [] if smooth_levels == 0 else None
         A = A.tocsr()
         while A.shape[0] > coarsest and rows.size > 1 and (max_levels is None
                                                              or len(self.levels) < max_levels):
@@ -74,15 +98,46 @@ class GridMultigrid:
             R = P.T.tocsr()
             self.levels.append(_Level(A.astype(dtype), _jacobi_scale(A, omega).astype(dtype),
                                       P.astype(dtype), R.astype(dtype)))
-            A = (R @ A @ P).tocsr()
+            if self._maps is None:
+                A = (R @ A @ P).tocsr()
+            else:
+                Ac, inv = _galerkin_map(A, agg, nc)
+                Ac.data = np.bincount(inv, A.data, Ac.nnz)
+                self._maps.append(inv)
+                A = Ac
         self.levels.append(_Level(A.astype(dtype), _jacobi_scale(A, omega).astype(dtype), None, None))
+        self._factor_bottom(A)
+
+    def _factor_bottom(self, A: sp.csr_matrix) -> None:
         self._chol = None
-        if A.shape[0] > 4 * coarsest:  # truncated hierarchy: the bottom is only smoothed
+        if A.shape[0] > 4 * self.coarsest:  # truncated hierarchy: the bottom is only smoothed
             return
         dense = A.toarray()
         # The bottom may be singular up to round-off (pure Laplacian): a relative shift keeps it SPD.
         dense[np.diag_indices_from(dense)] += 1e-10 * max(float(np.abs(dense).max()), 1e-300)
         self._chol = sla.cho_factor(dense, lower=True)
+
+    @property
+    def refreshable(self) -> bool:
+        return self._maps is not None
+
+    def refresh(self, A: sp.csr_matrix) -> None:
+        """New values of the finest matrix, same sparsity pattern: recompute every level's operator
+        and smoother on the same aggregates (a few ms, against ~10x that for a rebuild)."""
+        if self._maps is None:
+            raise ValueError("refresh() needs plain aggregation (smooth_levels=0)")
+        first = self.levels[0].A
+        if A.nnz != first.nnz or A.shape != first.shape:
+            raise ValueError(f"refresh() needs the pattern the hierarchy was built on: "
+                             f"got {A.shape} with {A.nnz} entries, built on {first.shape} with {first.nnz}")
+        data = np.asarray(A.data, np.float64)
+        for k, lev in enumerate(self.levels):
+            lev.A.data[:] = data                     # cast to the cycle's dtype
+            lev.dinv[:] = _jacobi_scale(lev.A, self.omega)
+            if k < len(self._maps):
+                data = np.bincount(self._maps[k], data, self.levels[k + 1].A.nnz)
+        bottom = self.levels[-1].A
+        self._factor_bottom(sp.csr_matrix((data, bottom.indices, bottom.indptr), shape=bottom.shape))
 
     def __call__(self, b: np.ndarray) -> np.ndarray:
         # The cycle runs in self.dtype (float32 by default: the matrix-vector products are memory
@@ -102,7 +157,7 @@ class GridMultigrid:
         for _ in range(self.sweeps - 1):
             x += lev.dinv * (b - lev.A @ x)
         r = b - lev.A @ x
-        x += lev.P @ self._cycle(k + 1, lev.R @ r)
+        x += self.over * (lev.P @ self._cycle(k + 1, lev.R @ r))
         for _ in range(self.sweeps):
             x += lev.dinv * (b - lev.A @ x)
         return x

@@ -143,16 +143,18 @@ def _data_terms(problem: BiniProblem, lam, target):
 def solve_bini(problem: BiniProblem, k: float = 2.0, z0: np.ndarray | None = None,
                lam=None, target=None, max_iter: int = 100, tol: float = 1e-4,
                cg_rtol: float = 1e-4, cg_maxiter: int = 200, prox: float = 1e-5,
-               rebuild_after: int = 6, preconditioner: str = "multigrid",
-               adaptive: float = 0.0) -> BiniResult:
+               rebuild_after: int = 25, preconditioner: str = "multigrid",
+               adaptive: float = 0.0, refresh: bool = True) -> BiniResult:
     """IRLS for the bilateral energy plus data terms lam * (z - target)^2, from log-depth z0.
 
     Stops when the relative energy change falls under tol (the reference's criterion). prox adds a
     proximal term prox * mean(s^2) * (z - z_previous)^2 from the second iteration on: it vanishes at
     a fixed point, but damps the drift of parts that the bilateral weights have nearly cut off (their
-    offset is barely determined by the energy). The multigrid hierarchy is rebuilt when a solve
-    needed more than rebuild_after CG iterations (between rebuilds the stale hierarchy is still an
-    SPD preconditioner); preconditioner="jacobi" is the plain baseline (see REFERENCE_SOLVER).
+    offset is barely determined by the energy). With refresh, the multigrid hierarchy is refreshed
+    with every iteration's matrix on the same aggregates (amg.GridMultigrid.refresh); it is rebuilt
+    (re-aggregated) when a solve needed more than rebuild_after CG iterations. Without refresh the
+    stale hierarchy is kept until then (still an SPD preconditioner). preconditioner="jacobi" is the
+    plain baseline (see REFERENCE_SOLVER).
     adaptive > 0 loosens the inner tolerance to adaptive * (last relative energy change), clipped to
     [cg_rtol, 1e-2] (Eisenstat-Walker-like; off by default: on harvest, inexact solves at 1e-3 steer
     IRLS into a worse local minimum, 1.6 -> 2.2-2.9 mm).
@@ -170,6 +172,8 @@ def solve_bini(problem: BiniProblem, k: float = 2.0, z0: np.ndarray | None = Non
             mg = _jacobi(A)
         elif mg is None:
             mg = GridMultigrid(A, problem.graph.rows, problem.graph.cols)
+        elif refresh:
+            mg.refresh(A)     # same aggregates, this iteration's values (a few ms)
         if adaptive and len(energies) > 1:  # Eisenstat-Walker-like: loose while the energy moves
             rel = abs(energies[-2] - energies[-1]) / max(energies[-2], 1e-300)
             rtol_now = float(np.clip(adaptive * rel, cg_rtol, 1e-2))
