@@ -48,8 +48,8 @@ class ShapeCache:
 
     def unmoved(self, raw: np.ndarray) -> np.ndarray:
         """Whether each raw segmentation value names an unmoved body (see set_unmoved)."""
-        uid = np.minimum(raw & 0xFFFFFF, len(self._unmoved) - 1)
-        return self._unmoved[uid] & (raw >= 0)
+        # raw = -1 (nothing) and unknown uids clip to the table's last entry, which is always False
+        return self._unmoved.take(raw & 0xFFFFFF, mode="clip")
 
     def has_mesh(self, uid: int) -> bool:
         if uid not in self._has_mesh:
@@ -217,16 +217,24 @@ def compute(cid, K, T_world_cam, depth, raw_seg, cache: ShapeCache | None = None
             nn, good = _ray_normals(cid, K, T_world_cam, depth, raw_seg, order[sel], threads)
         else:
             nn, good = _depth_normals(depth, K, raw_seg, order[sel], pts)
-        back = -pts / np.linalg.norm(pts, axis=1, keepdims=True)
-        nn = np.where(good[:, None], nn, back)
-        nn[np.einsum("ij,ij->i", nn, pts) > 0] *= -1          # face the camera
-        n[sel], ok[sel] = nn, good
-    normal[order] = n
+        nn = np.ascontiguousarray(nn, np.float32)
+        bad = ~good
+        nn[bad] = -pts[bad] / np.linalg.norm(pts[bad], axis=1, keepdims=True)   # back to the camera
+        facing = nn[:, 0] * pts[:, 0] + nn[:, 1] * pts[:, 1] + nn[:, 2] * pts[:, 2]
+        nn[facing > 0] *= -1                                   # face the camera
+        _rows(n)[sel], ok[sel] = _rows(nn), good
+    _rows(normal)[order] = _rows(n)
     valid[order] = ok
     return normal_img, valid_img
 
 
 _RAYS: dict = {}
+
+
+def _rows(a: np.ndarray) -> np.ndarray:
+    """[N,3] float32 (C-contiguous) viewed as N 12-byte items: row scatters and gathers run about
+    2.5x faster than on the float view."""
+    return a.view("V12").reshape(-1)
 
 
 def _points(flat, z, H, W, fx, fy, cx, cy):

@@ -48,12 +48,12 @@ class Scene:
         """PyBullet's (uid + (link+1) << 24) mask -> our int32 instance ids (0 = background/unknown)."""
         lut = self.lookup()
         n_uid, n_link = lut.shape
-        uid, link1 = raw & 0xFFFFFF, raw >> 24
-        known = (raw >= 0) & (uid < n_uid) & (link1 < n_link)
-        flat = np.where(known, uid * n_link + link1, 0)
+        # One gather: key = uid * n_link + link + 1 indexes the table plus a trailing 0 entry, to
+        # which raw = -1 (nothing hit) and unknown uids clip (link + 1 < n_link for every body).
+        wide = np.int64 if n_uid * n_link > 2 ** 24 or n_link > 127 else np.int32
+        key = (raw & 0xFFFFFF).astype(wide, copy=False) * n_link + (raw >> 24)
         out = np.empty(raw.shape, np.int32) if out is None else out
-        np.take(lut.reshape(-1), flat, out=out)
-        out[~known] = 0
+        np.take(self._lut_flat, key, out=out, mode="clip")
         return out
 
     def lookup(self) -> np.ndarray:
@@ -63,11 +63,13 @@ class Scene:
             # columns: link + 1 for every link a body can have (whole bodies fill every column)
             links = max([p.getNumJoints(u, physicsClientId=self.cid) for u, _ in self._ids] + [63])
             lut = np.zeros((max(uids) + 1, links + 1), np.int32)
+            self._lut_flat = np.zeros(lut.size + 1, np.int32)
             for (uid, link), iid in sorted(self._ids.items(), key=lambda kv: kv[0][1]):
                 if link == -2:
                     lut[uid, :] = iid            # whole body: every link
                 else:
                     lut[uid, link + 1] = iid
+            self._lut_flat[:-1] = lut.reshape(-1)
             self._lut = lut
         return self._lut
 

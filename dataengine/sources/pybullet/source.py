@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
+import cv2
 import numpy as np
 import pybullet
 from pydantic import Field, field_validator
@@ -184,7 +185,7 @@ class PyBulletSource:
 
         def convert(t, f, captured, link_poses):
             rgba, zbuf, raw = captured
-            np.copyto(rgb[t], np.asarray(rgba, np.uint8).reshape(H, W, 4)[..., :3])
+            cv2.cvtColor(np.asarray(rgba, np.uint8).reshape(H, W, 4), cv2.COLOR_RGBA2RGB, dst=rgb[t])
             cams.linearise(zbuf, H, W, out=depth[t])
             raw = np.asarray(raw, np.int32).reshape(H, W)
             if want_normals and p.normals.startswith("geometry"):   # fills the clip's arrays
