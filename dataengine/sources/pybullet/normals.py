@@ -216,7 +216,7 @@ def compute(cid, K, T_world_cam, depth, raw_seg, cache: ShapeCache | None = None
         if mesh == "raycast":
             nn, good = _ray_normals(cid, K, T_world_cam, depth, raw_seg, order[sel], threads)
         else:
-            nn, good = _depth_normals(depth, K, raw_seg, order[sel], pts)
+            nn, good = _depth_normals(depth, K, raw_seg, order[sel])
         nn = np.ascontiguousarray(nn, np.float32)
         bad = ~good
         nn[bad] = -pts[bad] / np.linalg.norm(pts[bad], axis=1, keepdims=True)   # back to the camera
@@ -237,16 +237,22 @@ def _rows(a: np.ndarray) -> np.ndarray:
     return a.view("V12").reshape(-1)
 
 
-def _points(flat, z, H, W, fx, fy, cx, cy):
-    """Camera-frame points [3,N] float32 (rows x, y, z) of flat pixel indices with z-depths z."""
+def _ray_table(H, W, fx, fy, cx, cy) -> np.ndarray:
+    """x/z and y/z of every pixel's ray, [2, H*W] float32, cached per image size and K."""
     key = (H, W, fx, fy, cx, cy)
     rays = _RAYS.get(key)
-    if rays is None:            # x/z and y/z per pixel, for this image size and K
+    if rays is None:
         v, u = np.divmod(np.arange(H * W), W)
         rays = np.stack([(u - cx) / fx, (v - cy) / fy]).astype(np.float32)
         if len(_RAYS) > 16:
             _RAYS.clear()
         _RAYS[key] = rays
+    return rays
+
+
+def _points(flat, z, H, W, fx, fy, cx, cy):
+    """Camera-frame points [3,N] float32 (rows x, y, z) of flat pixel indices with z-depths z."""
+    rays = _ray_table(H, W, fx, fy, cx, cy)
     P = np.empty((3, len(flat)), np.float32)
     P[0] = rays[0][flat] * z
     P[1] = rays[1][flat] * z
@@ -254,32 +260,42 @@ def _points(flat, z, H, W, fx, fy, cx, cy):
     return P
 
 
-def _depth_normals(depth, K, raw_seg, pix, pts):
+def _depth_normals(depth, K, raw_seg, pix):
     """(camera-frame normals [N,3], ok [N]) at flat pixel indices `pix` (camera points `pts`) from
     z-buffer differences: central where both neighbours along an axis are usable, one-sided where
     one is; a neighbour is usable when it shows the same link at a continuous depth."""
     H, W = depth.shape
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     zf, rf = depth.reshape(-1), raw_seg.reshape(-1)
+    rx, ry = _ray_table(H, W, fx, fy, cx, cy)
     z, lab = zf[pix], rf[pix]
     jump = np.float32(JUMP_PIXELS / fx) * z
     row, col = pix // W, pix % W
 
     def side(offset, inside):
+        """Neighbour points as x, y, z component arrays; the pixel's own point where unusable."""
         j = np.where(inside, pix + offset, pix)
         zj = zf[j]
         usable = inside & (rf[j] == lab) & (np.abs(zj - z) < jump)
-        P = _points(j, zj, H, W, fx, fy, cx, cy).T
-        return np.where(usable[:, None], P, pts), usable
+        j = np.where(usable, j, pix)
+        zj = np.where(usable, zj, z)
+        return rx[j] * zj, ry[j] * zj, zj, usable
 
-    right, ok_r = side(1, col < W - 1)
-    left, ok_l = side(-1, col > 0)
-    down, ok_d = side(W, row < H - 1)
-    up, ok_u = side(-W, row > 0)
-    nn = np.cross(right - left, down - up)
-    norm = np.linalg.norm(nn, axis=1)
+    *right, ok_r = side(1, col < W - 1)
+    *left, ok_l = side(-1, col > 0)
+    *down, ok_d = side(W, row < H - 1)
+    *up, ok_u = side(-W, row > 0)
+    # cross(right - left, down - up), component-wise (np.cross on [N,3] is several times slower)
+    ax, ay, az = (r - l for r, l in zip(right, left))
+    bx, by, bz = (d - u for d, u in zip(down, up))
+    nn = np.empty((len(pix), 3), np.float32)
+    np.subtract(ay * bz, az * by, out=nn[:, 0])
+    np.subtract(az * bx, ax * bz, out=nn[:, 1])
+    np.subtract(ax * by, ay * bx, out=nn[:, 2])
+    norm = np.sqrt(np.einsum("ij,ij->i", nn, nn))
     good = (ok_r | ok_l) & (ok_d | ok_u) & (norm > 0)
-    return nn / np.maximum(norm, 1e-30)[:, None], good
+    nn /= np.maximum(norm, np.float32(1e-30))[:, None]
+    return nn, good
 
 
 def _ray_normals(cid, K, T, depth, raw_seg, pix, threads):
