@@ -261,7 +261,7 @@ def _points(flat, z, H, W, fx, fy, cx, cy):
 
 
 def _depth_normals(depth, K, raw_seg, pix):
-    """(camera-frame normals [N,3], ok [N]) at flat pixel indices `pix` (camera points `pts`) from
+    """(camera-frame normals [N,3], ok [N]) at flat pixel indices `pix` from
     z-buffer differences: central where both neighbours along an axis are usable, one-sided where
     one is; a neighbour is usable when it shows the same link at a continuous depth."""
     H, W = depth.shape
