@@ -1,6 +1,7 @@
 """Normal integration on the nine DiLiGenT objects (and a full 480x640 frame): MADE (mm) and seconds.
 
     python benchmarks/normal_integration.py [--json PATH] [--k 2] [--no-baseline] [--no-full-frame]
+                                            [--device cpu|cuda]   # ours on the torch backend
 
 "objects" holds ours (multigrid-preconditioned BiNI); "baseline" the same energy solved the plain way
 (Jacobi-preconditioned CG, rtol 1e-3: the reference implementation's solver) in this process;
@@ -45,14 +46,14 @@ def run_objects(k: float, **solver) -> dict:
     return out
 
 
-def run_full_frame(k: float) -> dict:
+def run_full_frame(k: float, **solver) -> dict:
     """A 480x640 procedural frame, every pixel integrated (no mask): the table, the spheres, and the
     background beyond the table given a fronto-parallel normal (its depth is unknown, not scored)."""
     clip = procedural_clip(frames=2, height=480, width=640, seed=0, camera="front")
     normal, depth = clip.normal[0].copy(), clip.depth[0]
     normal[depth <= 0] = (0.0, 0.0, -1.0)
     t0 = time.perf_counter()
-    res = bini(normal, np.ones(depth.shape, bool), clip.K, k=k)
+    res = bini(normal, np.ones(depth.shape, bool), clip.K, k=k, **solver)
     sec = time.perf_counter() - t0
     ok = depth > 0
     table = clip.segmentation[0] == 1
@@ -81,16 +82,19 @@ def main(argv=None) -> int:
     ap.add_argument("--k", type=float, default=2.0)
     ap.add_argument("--no-baseline", action="store_true")
     ap.add_argument("--no-full-frame", action="store_true")
+    ap.add_argument("--device", help="run ours on the torch backend on this device")
     args = ap.parse_args(argv)
-    ours = run_objects(args.k)
+    solver = {"backend": "torch", "device": args.device} if args.device else {}
+    ours = run_objects(args.k, **solver)
     base = None if args.no_baseline else run_objects(args.k, **BASELINE)
     print(table(ours, base))
     report = {"objects": ours, "reference": {"objects": {k: {"made_mm": v} for k, v in REFERENCE.items()},
-                                              "seconds": REFERENCE_SECONDS}, "k": args.k}
+                                              "seconds": REFERENCE_SECONDS}, "k": args.k,
+              "backend": solver or {"backend": "numpy"}}
     if base:
         report["baseline"] = {"objects": base, "solver": BASELINE}
     if not args.no_full_frame:
-        report["full_frame"] = run_full_frame(args.k)
+        report["full_frame"] = run_full_frame(args.k, **solver)
         f = report["full_frame"]
         print(f"full 480x640 frame, no mask: {f['seconds']:.2f} s, {f['iterations']} IRLS iterations, "
               f"table MADE {f['made_table_mm']:.2f} mm (reference implementation: 167 s)")

@@ -42,6 +42,8 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--far", type=float, help="far plane (m) for relative/disparity depth")
     r.add_argument("--rrd", type=Path, help="also save the 4D point cloud as a rerun .rrd recording")
     r.add_argument("--no-ply", action="store_true", help="skip the per-frame PLY files")
+    r.add_argument("--device", help="solve on torch tensors on this device (cpu, cuda, cuda:1, ...); "
+                                    "default: the NumPy solver")
     r.set_defaults(func=cmd_reconstruct)
     return ap
 
@@ -60,6 +62,18 @@ def _clip_arrays(item: dict, key: str):
     valid = to_np(item["depth_valid"])[:, 0].astype(bool) if "depth_valid" in item else None
     return rgb, depth, normal, to_np(item["K"]).astype(np.float64), \
         to_np(item["T_world_cam"]).astype(np.float64), flow, valid
+
+
+def _torch_solver(device: str) -> dict:
+    """Solver options for --device, checked before any clip is read."""
+    try:
+        import torch
+        torch.zeros(1, device=device)
+    except ImportError:
+        raise InputError("--device needs torch (pip install torch)") from None
+    except (RuntimeError, AssertionError) as exc:   # unknown device string, no CUDA, ...
+        raise InputError(f"--device {device}: {exc}") from None
+    return {"backend": "torch", "device": device}
 
 
 def cmd_reconstruct(args) -> int:
@@ -83,6 +97,10 @@ def cmd_reconstruct(args) -> int:
     except Exception as exc:  # unreadable manifest, bad split, no shards, ...
         raise InputError(f"{args.source}: cannot open dataset: {exc}") from None
 
+    solver = {}
+    if args.device:
+        solver = _torch_solver(args.device)
+
     rec = None
     if args.rrd:
         import rerun as rr
@@ -104,7 +122,8 @@ def cmd_reconstruct(args) -> int:
             t0 = time.perf_counter()
             try:
                 res = reconstruct_clip(rgb, depth, normal, K, T_wc, flow=flow, depth_kind=kind,
-                                       preset=preset, near=args.near, far=args.far, valid=valid)
+                                       preset=preset, near=args.near, far=args.far, valid=valid,
+                                       **solver)
             except ValueError as exc:
                 raise InputError(f"sample {key}: {exc}") from None
             folder = args.out / key.replace("/", "_")

@@ -55,8 +55,23 @@ def test_reconstruct_single_tar_and_keys(dataset, tmp_path):
     assert (out / key / "depth.npy").exists() and not list((out / key).glob("*.ply"))
 
 
+def test_reconstruct_on_the_torch_backend_matches_numpy(dataset, tmp_path):
+    shard = sorted((dataset / "shards").rglob("*.tar"))[0]
+    from dataengine import open_dataset
+
+    key = next(iter(open_dataset(shard, modalities=["depth"])))["key"]
+    outs = {}
+    for name, extra in (("numpy", []), ("torch", ["--device", "cpu"])):
+        out = tmp_path / name
+        assert main(["reconstruct", str(shard), "--out", str(out), "--keys", key, "--no-ply",
+                     *extra]) == 0
+        outs[name] = np.load(out / key / "depth.npy")
+    assert np.allclose(outs["torch"], outs["numpy"], rtol=1e-5)
+
+
 @pytest.mark.parametrize("argv, message", [
     (["/does/not/exist"], "no such dataset"),
+    (["{ds}", "--device", "nosuchdevice"], "--device nosuchdevice"),
     (["{ds}", "--keys", "nope"], "no sample with key"),
     (["{ds}", "--preset", "nope"], "unknown preset"),
     (["{ds}", "--samples", "0"], "--samples"),

@@ -144,7 +144,8 @@ def solve_bini(problem: BiniProblem, k: float = 2.0, z0: np.ndarray | None = Non
                lam=None, target=None, max_iter: int = 100, tol: float = 1e-4,
                cg_rtol: float = 1e-4, cg_maxiter: int = 200, prox: float = 1e-5,
                rebuild_after: int = 25, preconditioner: str = "multigrid",
-               adaptive: float = 0.0, refresh: bool = True) -> BiniResult:
+               adaptive: float = 0.0, refresh: bool = True, backend: str = "numpy",
+               device: str | None = None) -> BiniResult:
     """IRLS for the bilateral energy plus data terms lam * (z - target)^2, from log-depth z0.
 
     Stops when the relative energy change falls under tol (the reference's criterion). prox adds a
@@ -158,9 +159,19 @@ def solve_bini(problem: BiniProblem, k: float = 2.0, z0: np.ndarray | None = Non
     adaptive > 0 loosens the inner tolerance to adaptive * (last relative energy change), clipped to
     [cg_rtol, 1e-2] (Eisenstat-Walker-like; off by default: on harvest, inexact solves at 1e-3 steer
     IRLS into a worse local minimum, 1.6 -> 2.2-2.9 mm).
+    backend="torch" runs the same loop on torch tensors on `device` ("cpu", "cuda", ...; see
+    bini_torch.py; adaptive is not supported there).
     """
     t0 = time.perf_counter()
     lam, target = _data_terms(problem, lam, target)
+    if backend == "torch":
+        if adaptive:
+            raise ValueError("adaptive inner tolerances are not supported by the torch backend")
+        from .bini_torch import solve_bini_torch
+        return solve_bini_torch(problem, k, z0, lam, target, max_iter, tol, cg_rtol, cg_maxiter,
+                                prox, rebuild_after, preconditioner, refresh, device)
+    if backend != "numpy":
+        raise ValueError(f"backend must be 'numpy' or 'torch', got {backend!r}")
     z = np.zeros(problem.graph.n) if z0 is None else np.asarray(z0, np.float64).copy()
     w = problem.weights(z, k)
     energies = [problem.energy(z, w, lam, target)]
