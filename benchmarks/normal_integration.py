@@ -2,6 +2,7 @@
 
     python benchmarks/normal_integration.py [--json PATH] [--k 2] [--no-baseline] [--no-full-frame]
                                             [--device cpu|cuda]   # ours on the torch backend
+                                            [--jobs 2]            # + the nine on 2 processes
 
 "objects" holds ours (multigrid-preconditioned BiNI); "baseline" the same energy solved the plain way
 (Jacobi-preconditioned CG, rtol 1e-3: the reference implementation's solver) in this process;
@@ -17,8 +18,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import json  # noqa: E402
+import multiprocessing as mp  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
+from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -35,15 +38,29 @@ REFERENCE_SECONDS = {"all_nine": 25.5, "full_frame_480x640": 167.0}
 BASELINE = REFERENCE_SOLVER
 
 
+def _one_object(job) -> tuple[str, dict]:
+    name, k, solver = job
+    ob = load_object(name)
+    t0 = time.perf_counter()
+    res = bini(ob.normal, ob.mask, ob.K, k=k, **solver)
+    return name, {"made_mm": made(res.depth, ob.depth_gt, ob.mask),
+                  "seconds": time.perf_counter() - t0, "iterations": res.iterations}
+
+
 def run_objects(k: float, **solver) -> dict:
-    out = {}
-    for name in OBJECTS:
-        ob = load_object(name)
-        t0 = time.perf_counter()
-        res = bini(ob.normal, ob.mask, ob.K, k=k, **solver)
-        out[name] = {"made_mm": made(res.depth, ob.depth_gt, ob.mask),
-                     "seconds": time.perf_counter() - t0, "iterations": res.iterations}
-    return out
+    return dict(_one_object((name, k, solver)) for name in OBJECTS)
+
+
+def run_objects_parallel(k: float, jobs: int, **solver) -> dict:
+    """All nine on `jobs` processes, largest first (the objects are independent problems): wall
+    seconds from before the pool starts (interpreter start-up and imports included) to the last
+    result, and the errors, which must equal the serial run's."""
+    order = sorted(OBJECTS, key=lambda n: -int(load_object(n).mask.sum()))
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(jobs, mp_context=mp.get_context("forkserver")) as pool:
+        rows = dict(pool.map(_one_object, [(n, k, solver) for n in order]))
+    return {"jobs": jobs, "wall_seconds": time.perf_counter() - t0,
+            "objects": {n: rows[n] for n in OBJECTS}}
 
 
 def run_full_frame(k: float, **solver) -> dict:
@@ -83,6 +100,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-baseline", action="store_true")
     ap.add_argument("--no-full-frame", action="store_true")
     ap.add_argument("--device", help="run ours on the torch backend on this device")
+    ap.add_argument("--jobs", type=int, default=2, help="processes for the parallel pass over the "
+                                                        "nine (0 = skip it)")
     args = ap.parse_args(argv)
     solver = {"backend": "torch", "device": args.device} if args.device else {}
     ours = run_objects(args.k, **solver)
@@ -93,6 +112,12 @@ def main(argv=None) -> int:
               "backend": solver or {"backend": "numpy"}}
     if base:
         report["baseline"] = {"objects": base, "solver": BASELINE}
+    if args.jobs > 0:
+        par = report["parallel"] = run_objects_parallel(args.k, args.jobs, **solver)
+        same = all(abs(par["objects"][n]["made_mm"] - ours[n]["made_mm"]) < 1e-9 for n in OBJECTS)
+        print(f"all nine on {args.jobs} processes: {par['wall_seconds']:.2f} s wall "
+              f"(serial {sum(v['seconds'] for v in ours.values()):.2f} s; "
+              f"errors {'identical' if same else 'DIFFER'} to the serial run)")
     if not args.no_full_frame:
         report["full_frame"] = run_full_frame(args.k, **solver)
         f = report["full_frame"]
