@@ -2,7 +2,7 @@
 
     world-model reconstruct DATASET_OR_TAR --out DIR [--keys K ...] [--samples N]
                             [--preset rlbench|rt1_bridge|rt1|bridge] [--rrd OUT.rrd]
-                            [--near M --far M] [--no-ply]
+                            [--near M --far M] [--no-ply] [--workers N] [--device cpu|cuda]
 
 Reads clips with dataengine.open_dataset (rgb, depth, normal and, where stored, flow: otherwise DIS
 flow on the RGB), refines each clip's depth (normal integration + the temporal consistency and
@@ -42,6 +42,8 @@ def make_parser() -> argparse.ArgumentParser:
     r.add_argument("--far", type=float, help="far plane (m) for relative/disparity depth")
     r.add_argument("--rrd", type=Path, help="also save the 4D point cloud as a rerun .rrd recording")
     r.add_argument("--no-ply", action="store_true", help="skip the per-frame PLY files")
+    r.add_argument("--workers", type=int, default=0,
+                   help="reconstruct this many clips at once in worker processes (0: in this one)")
     r.add_argument("--device", help="solve on torch tensors on this device (cpu, cuda, cuda:1, ...); "
                                     "default: the NumPy solver")
     r.set_defaults(func=cmd_reconstruct)
@@ -64,6 +66,80 @@ def _clip_arrays(item: dict, key: str):
         to_np(item["T_world_cam"]).astype(np.float64), flow, valid
 
 
+def _folder(key: str) -> str:
+    return key.replace("/", "_")
+
+
+def _jobs(ds, args, preset, solver):
+    """One reconstruction job (a dict of arrays and options) per selected clip, in dataset order."""
+    wanted = set(args.keys) if args.keys else None
+    n = 0
+    for item in ds:
+        key = str(item["key"])
+        if wanted is not None and key not in wanted:
+            continue
+        rgb, depth, normal, K, T_wc, flow, valid = _clip_arrays(item, key)
+        kind = str(item.get("depth_kind", "metric"))
+        if kind != "metric" and (args.near is None or args.far is None):
+            raise InputError(f"sample {key}: depth is {kind!r}; give --near and --far (metres)")
+        yield {"key": key, "rgb": rgb, "depth": depth, "normal": normal, "K": K, "T_world_cam": T_wc,
+               "flow": flow, "depth_kind": kind, "preset": preset, "near": args.near,
+               "far": args.far, "valid": valid, "solver": solver,
+               "fps": float(item.get("fps", 10.0))}
+        n += 1
+        if args.samples is not None and n >= args.samples:
+            return
+
+
+def _solve(job: dict):
+    """reconstruct_clip on one job; (result, seconds). Top level: runs in worker processes too."""
+    from .reconstruct.temporal import reconstruct_clip
+
+    t0 = time.perf_counter()
+    try:
+        res = reconstruct_clip(job["rgb"], job["depth"], job["normal"], job["K"], job["T_world_cam"],
+                               flow=job["flow"], depth_kind=job["depth_kind"], preset=job["preset"],
+                               near=job["near"], far=job["far"], valid=job["valid"], **job["solver"])
+    except ValueError as exc:
+        raise InputError(f"sample {job['key']}: {exc}") from None
+    return res, time.perf_counter() - t0
+
+
+def _solved(jobs, workers: int):
+    """(job, result, seconds) in job order; clips are independent, so with workers > 0 they are
+    solved in that many processes, at most 2 x workers clips in flight (bounded memory)."""
+    if workers <= 0:
+        for job in jobs:
+            yield (job, *_solve(job))
+        return
+    import multiprocessing as mp
+    from collections import deque
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("forkserver")) as pool:
+        pending: deque = deque()
+        for job in jobs:
+            pending.append((job, pool.submit(_solve, job)))
+            if len(pending) >= 2 * workers:
+                job0, fut = pending.popleft()
+                yield (job0, *fut.result())
+        while pending:
+            job0, fut = pending.popleft()
+            yield (job0, *fut.result())
+
+
+def _write_clip(args, job, res, rec) -> None:
+    from .reconstruct.pointcloud import log_rerun, write_clip_ply
+
+    folder = args.out / _folder(job["key"])
+    folder.mkdir(parents=True, exist_ok=True)
+    np.save(folder / "depth.npy", res.depth.astype(np.float32))
+    if not args.no_ply:
+        write_clip_ply(folder, res.points, res.colors)
+    if rec is not None:
+        log_rerun(res.points, res.colors, entity=f"{job['key']}/world/points", fps=job["fps"], rec=rec)
+
+
 def _torch_solver(device: str) -> dict:
     """Solver options for --device, checked before any clip is read."""
     try:
@@ -78,15 +154,15 @@ def _torch_solver(device: str) -> dict:
 
 def cmd_reconstruct(args) -> int:
     from dataengine import open_dataset
-    from .reconstruct.pointcloud import log_rerun, write_clip_ply
     from .reconstruct.presets import get_preset
-    from .reconstruct.temporal import reconstruct_clip
 
     src = Path(args.source)
     if not str(args.source).startswith(("http://", "https://", "pipe:")) and not src.exists():
         raise InputError(f"{args.source}: no such dataset folder or shard")
     if args.samples is not None and args.samples < 1:
         raise InputError(f"--samples must be at least 1, got {args.samples}")
+    if args.workers < 0:
+        raise InputError(f"--workers must be 0 or more, got {args.workers}")
     try:
         preset = get_preset(args.preset)
     except ValueError as exc:
@@ -111,38 +187,16 @@ def cmd_reconstruct(args) -> int:
     wanted = set(args.keys) if args.keys else None
     done, summary = [], {}
     try:
-        for item in ds:
-            key = str(item["key"])
-            if wanted is not None and key not in wanted:
-                continue
-            rgb, depth, normal, K, T_wc, flow, valid = _clip_arrays(item, key)
-            kind = str(item.get("depth_kind", "metric"))
-            if kind != "metric" and (args.near is None or args.far is None):
-                raise InputError(f"sample {key}: depth is {kind!r}; give --near and --far (metres)")
-            t0 = time.perf_counter()
-            try:
-                res = reconstruct_clip(rgb, depth, normal, K, T_wc, flow=flow, depth_kind=kind,
-                                       preset=preset, near=args.near, far=args.far, valid=valid,
-                                       **solver)
-            except ValueError as exc:
-                raise InputError(f"sample {key}: {exc}") from None
-            folder = args.out / key.replace("/", "_")
-            folder.mkdir(parents=True, exist_ok=True)
-            np.save(folder / "depth.npy", res.depth.astype(np.float32))
-            if not args.no_ply:
-                write_clip_ply(folder, res.points, res.colors)
-            if rec is not None:
-                log_rerun(res.points, res.colors, entity=f"{key}/world/points",
-                          fps=float(item.get("fps", 10.0)), rec=rec)
-            summary[key] = {"frames": int(depth.shape[0]), "height": int(depth.shape[1]),
-                            "width": int(depth.shape[2]), "depth_kind": kind,
-                            "flow": "stored" if flow is not None else "dis",
-                            "seconds": time.perf_counter() - t0,
+        for job, res, seconds in _solved(_jobs(ds, args, preset, solver), args.workers):
+            key = job["key"]
+            _write_clip(args, job, res, rec)
+            summary[key] = {"frames": int(res.depth.shape[0]), "height": int(res.depth.shape[1]),
+                            "width": int(res.depth.shape[2]), "depth_kind": job["depth_kind"],
+                            "flow": "stored" if job["flow"] is not None else "dis",
+                            "seconds": seconds,
                             "points_per_frame": [int(len(p)) for p in res.points]}
             done.append(key)
-            print(f"{key}: {depth.shape[0]} frames, {summary[key]['seconds']:.2f} s -> {folder}")
-            if args.samples is not None and len(done) >= args.samples:
-                break
+            print(f"{key}: {res.depth.shape[0]} frames, {seconds:.2f} s -> {args.out / _folder(key)}")
     except InputError:
         raise
     except (OSError, ValueError, KeyError, RuntimeError) as exc:  # corrupt shard, bad sample, ...

@@ -55,6 +55,20 @@ def test_reconstruct_single_tar_and_keys(dataset, tmp_path):
     assert (out / key / "depth.npy").exists() and not list((out / key).glob("*.ply"))
 
 
+def test_reconstruct_with_worker_processes_matches_in_process(dataset, tmp_path):
+    runs = {}
+    for workers in ("0", "2"):
+        out = tmp_path / f"w{workers}"
+        assert main(["reconstruct", str(dataset), "--out", str(out), "--samples", "3", "--no-ply",
+                     "--workers", workers]) == 0
+        runs[workers] = json.loads((out / "summary.json").read_text())["clips"]
+    assert list(runs["0"]) == list(runs["2"]) and len(runs["0"]) == 3    # same clips, same order
+    for key in runs["0"]:
+        a = np.load(tmp_path / "w0" / key / "depth.npy")
+        b = np.load(tmp_path / "w2" / key / "depth.npy")
+        assert np.array_equal(a, b)
+
+
 def test_reconstruct_on_the_torch_backend_matches_numpy(dataset, tmp_path):
     shard = sorted((dataset / "shards").rglob("*.tar"))[0]
     from dataengine import open_dataset
@@ -75,6 +89,7 @@ def test_reconstruct_on_the_torch_backend_matches_numpy(dataset, tmp_path):
     (["{ds}", "--keys", "nope"], "no sample with key"),
     (["{ds}", "--preset", "nope"], "unknown preset"),
     (["{ds}", "--samples", "0"], "--samples"),
+    (["{ds}", "--workers", "-1"], "--workers"),
 ])
 def test_bad_input_exits_2(dataset, tmp_path, capsys, argv, message):
     argv = [a.replace("{ds}", str(dataset)) for a in argv]
