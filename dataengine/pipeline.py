@@ -125,7 +125,7 @@ class CheckEpisodes(EpisodeStep):
 class EncodeSamples(EpisodeStep):
     """Episode -> its list of samples (one per camera), all encoded before any is passed on.
 
-    Encoding runs on one helper thread, one episode behind the source: PNG/H.264 encoding mostly
+    Encoding runs on helper threads, one episode behind the source: PNG/H.264 encoding mostly
     releases the GIL, so it overlaps the simulator or decoder producing the next episode instead
     of adding to it. Output order and bytes are unchanged; at most two episodes are in memory.
     """
@@ -137,42 +137,46 @@ class EncodeSamples(EpisodeStep):
         self.provenance = provenance          # source name -> the provenance its samples carry
 
     def run(self, items: Iterable, ctx: TaskContext) -> Iterator:
-        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="encode") as pool:
+        # Two threads, one job per camera: while the source produces the next episode, the
+        # previous one's cameras are encoded; the task's last episode, which has nothing to
+        # overlap, is encoded on two cores instead of one.
+        with ThreadPoolExecutor(max_workers=2, thread_name_prefix="encode") as pool:
             pending = None
             for ep in items:
-                future = pool.submit(self.encode, ep, ctx.task.split)
+                futures = [pool.submit(self.encode_camera, ep, cam, ctx.task.split)
+                           for cam in ep.cameras]
                 if pending is not None:
                     yield from self._collect(*pending, ctx)
-                pending = (ep, future)
+                pending = (ep, futures)
             if pending is not None:
                 yield from self._collect(*pending, ctx)
 
-    def _collect(self, ep: Episode, future, ctx: TaskContext) -> Iterator[list[dict]]:
+    def _collect(self, ep: Episode, futures, ctx: TaskContext) -> Iterator[list[dict]]:
         try:
-            samples, depth, modalities = future.result()
+            done = [f.result() for f in futures]
         except Exception as exc:  # noqa: BLE001 - handed to the error policy like any step error
             self._fail(ep, exc, ctx)
             return
-        for kind, st in depth:   # stats are merged here, on the task's thread: no shared writes
-            ctx.depth[kind] = merge_depth(ctx.depth.get(kind), st)
-        for m in modalities:
-            ctx.count(f"modality:{m}")
+        for _, depth, _ in done:   # stats are merged here, on the task's thread: no shared writes
+            if depth is not None:
+                ctx.depth[depth[0]] = merge_depth(ctx.depth.get(depth[0]), depth[1])
+        for _, _, modalities in done:
+            for m in modalities:
+                ctx.count(f"modality:{m}")
         ctx.count("episodes")
         ctx.count("frames", ep.num_frames * len(ep.cameras))
-        yield samples
+        yield [sample for sample, _, _ in done]
 
-    def encode(self, ep: Episode, split: str):
-        """(samples, [(depth kind, stats)], [modality per camera]); pure, safe on any thread."""
-        prov = self.provenance[ep.source]
-        samples = [encode_clip(ep, cam, split, self.encoding, prov) for cam in ep.cameras]
-        depth, modalities = [], []
-        for cam in ep.cameras:
-            if cam.depth is not None:
-                valid = cam.valid if cam.valid is not None else cam.depth > 0
-                depth.append((cam.depth_kind, depth_stats(cam.depth, valid, cam.depth_kind)))
-            modalities += [m for m in ("rgb", "depth", "normal", "flow", "segmentation", "valid")
-                           if getattr(cam, m) is not None]
-        return samples, depth, modalities
+    def encode_camera(self, ep: Episode, cam, split: str):
+        """(sample, (depth kind, stats) or None, [modalities]) of one camera; pure, thread-safe."""
+        sample = encode_clip(ep, cam, split, self.encoding, self.provenance[ep.source])
+        depth = None
+        if cam.depth is not None:
+            valid = cam.valid if cam.valid is not None else cam.depth > 0
+            depth = (cam.depth_kind, depth_stats(cam.depth, valid, cam.depth_kind))
+        modalities = [m for m in ("rgb", "depth", "normal", "flow", "segmentation", "valid")
+                      if getattr(cam, m) is not None]
+        return sample, depth, modalities
 
 
 class WriteShards:
