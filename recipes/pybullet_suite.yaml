@@ -13,7 +13,7 @@ sources:
       width: 256
       max_frames: 49                  # the paper's clip length
 splits: {train: 0.9, val: 0.1}
-shards: {max_samples: 64, max_bytes: 512MB, episodes_per_task: 4}   # 30 tasks; encoding overlaps the next episode
+shards: {max_samples: 64, max_bytes: 512MB, episodes_per_task: 2}   # 60 tasks: even load on workers; encoding overlaps the next episode
 encoding: {rgb: png, depth: png16, normal: png16}
 executor: {type: local, workers: 2}
 on_error: skip
