@@ -22,7 +22,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from . import codecs
+from . import codecs, stats
 from .episode import CameraClip, Episode
 from .errors import FormatError
 
@@ -51,8 +51,9 @@ def sample_key(episode_id: str, camera: str) -> str:
 
 
 def encode_clip(ep: Episode, cam: CameraClip, split: str, enc: Encoding,
-                provenance: dict[str, Any]) -> dict[str, bytes]:
-    """Encode one camera of an episode as WebDataset members (a dict with __key__)."""
+                provenance: dict[str, Any], depth_stats: dict | None = None) -> dict[str, bytes]:
+    """Encode one camera of an episode as WebDataset members (a dict with __key__). A dict
+    passed as `depth_stats` receives the stats of the depth as stored (dataengine.stats)."""
     key = sample_key(ep.episode_id, cam.name)
     T, H, W = cam.rgb.shape[:3]
     meta: dict[str, Any] = {
@@ -66,11 +67,12 @@ def encode_clip(ep: Episode, cam: CameraClip, split: str, enc: Encoding,
     members: dict[str, bytes] = {}
     _add_rgb(members, meta, cam, ep.fps, enc)
     if cam.depth is not None:
-        _add_depth(members, meta, cam, enc)
+        _add_depth(members, meta, cam, enc, depth_stats)
     if cam.normal is not None:
         _add_normal(members, meta, cam, enc)
     if cam.segmentation is not None:
-        members["seg.png"] = codecs.encode_png(cam.segmentation.astype(np.uint16), enc.png_level)
+        members["seg.png"] = codecs.encode_png(cam.segmentation.astype(np.uint16), enc.png_level,
+                                               strategy=codecs.STRATEGY_RLE)
         meta["members"]["segmentation"] = "seg.png"
         meta["segmentation"] = {"labels": {str(k): v for k, v in cam.segmentation_labels.items()}}
     if cam.valid is not None and (cam.depth is None or not np.array_equal(cam.valid, cam.depth > 0)):
@@ -97,7 +99,7 @@ def _add_rgb(members, meta, cam, fps, enc: Encoding) -> None:
         meta["members"]["rgb"] = "rgb.png"
 
 
-def _add_depth(members, meta, cam: CameraClip, enc: Encoding) -> None:
+def _add_depth(members, meta, cam: CameraClip, enc: Encoding, stats_out: dict | None) -> None:
     valid = (cam.valid if cam.valid is not None else cam.depth > 0) & np.isfinite(cam.depth)
     quant = codecs.depth_quantisation(cam.depth, valid, cam.depth_kind) if enc.depth == "png16" else None
     info = {"kind": cam.depth_kind, "unit": "m" if cam.depth_kind == "metric" else "1"}
@@ -105,10 +107,16 @@ def _add_depth(members, meta, cam: CameraClip, enc: Encoding) -> None:
         members["depth.npy"] = codecs.encode_npy(np.where(valid, cam.depth, 0).astype(np.float32))
         meta["members"]["depth"] = "depth.npy"
         info["encoding"] = "npy"
+        if stats_out is not None:
+            stats_out.update(stats.depth_stats(cam.depth, valid, cam.depth_kind))
     else:
-        members["depth.png"] = codecs.encode_depth_png(cam.depth, valid, *quant)
+        levels = codecs.depth_levels(cam.depth, valid, *quant)
+        members["depth.png"] = codecs.encode_png(levels)
         meta["members"]["depth"] = "depth.png"
         info.update(encoding="png16", offset=quant[0], step=quant[1])
+        if stats_out is not None:
+            stats_out.update(stats.depth_stats_from_levels(codecs.level_counts(levels), *quant,
+                                                           cam.depth_kind))
     meta["depth"] = info
 
 

@@ -28,7 +28,7 @@ from .plan import Task, Unit
 from .recipe import Recipe
 from .shards import ShardWriter
 from .sources import make_source
-from .stats import depth_stats, merge_depth
+from .stats import merge_depth
 
 SHARD_DIR = "shards"
 PROGRESS_DIR = "_progress"
@@ -169,11 +169,9 @@ class EncodeSamples(EpisodeStep):
 
     def encode_camera(self, ep: Episode, cam, split: str):
         """(sample, (depth kind, stats) or None, [modalities]) of one camera; pure, thread-safe."""
-        sample = encode_clip(ep, cam, split, self.encoding, self.provenance[ep.source])
-        depth = None
-        if cam.depth is not None:
-            valid = cam.valid if cam.valid is not None else cam.depth > 0
-            depth = (cam.depth_kind, depth_stats(cam.depth, valid, cam.depth_kind))
+        stats: dict = {}
+        sample = encode_clip(ep, cam, split, self.encoding, self.provenance[ep.source], stats)
+        depth = (cam.depth_kind, stats) if cam.depth is not None else None
         modalities = [m for m in ("rgb", "depth", "normal", "flow", "segmentation", "valid")
                       if getattr(cam, m) is not None]
         return sample, depth, modalities

@@ -28,6 +28,25 @@ def depth_stats(depth: np.ndarray, valid: np.ndarray, kind: str) -> dict[str, An
             "hist": {str(i): int(c) for i, c in enumerate(hist) if c}}
 
 
+def depth_stats_from_levels(counts: np.ndarray, offset: float, step: float, kind: str) -> dict[str, Any]:
+    """depth_stats of a clip stored as 16-bit levels (codecs.depth_levels): `counts[q]` pixels
+    hold level q, i.e. depth offset + (q - 1) * step, q = 0 invalid. These are the stats of the
+    depth the shards hold (within 0.05 mm of the source's), from 65,535 values instead of every
+    pixel: a clip's histogram costs a pass over its levels, not a sort of its pixels."""
+    levels = np.flatnonzero(counts[1:]) + 1
+    n = counts[levels]
+    values = offset + (levels - 1) * step
+    edges = _edges(kind)
+    # np.histogram's bins: [e_i, e_i+1), the last one closed; values outside go to the end bins.
+    idx = np.clip(np.searchsorted(edges, values, side="right") - 1, 0, len(edges) - 2)
+    hist = np.zeros(len(edges) - 1, np.int64)
+    np.add.at(hist, idx, n)
+    return {"kind": kind, "count": int(n.sum()), "invalid": int(counts[0]),
+            "min": float(values[0]) if levels.size else None,
+            "max": float(values[-1]) if levels.size else None,
+            "hist": {str(i): int(c) for i, c in enumerate(hist) if c}}
+
+
 def merge_depth(a: dict | None, b: dict) -> dict:
     if a is None:
         return {**b, "hist": dict(b["hist"])}
