@@ -70,12 +70,22 @@ def decode_npy(data: bytes) -> np.ndarray:
     return np.load(io.BytesIO(data), allow_pickle=False)  # never unpickle: shards may be untrusted
 
 
+def _masked_range(depth: np.ndarray, valid: np.ndarray) -> tuple[float, float]:
+    """(min, max) of depth where valid, in one SIMD pass (no masked copy) for float32/64 depth."""
+    if depth.dtype in (np.float32, np.float64) and depth.ndim >= 2:
+        d = np.ascontiguousarray(depth).reshape(-1, depth.shape[-1])
+        m = np.ascontiguousarray(valid).reshape(d.shape).view(np.uint8)
+        lo, hi = cv2.minMaxLoc(d, m)[:2]
+        return float(lo), float(hi)
+    return float(depth[valid].min()), float(depth[valid].max())
+
+
 def depth_quantisation(depth: np.ndarray, valid: np.ndarray, kind: str) -> tuple[float, float] | None:
     """(offset, step) for a 16-bit PNG of this depth clip, or None if it does not fit 16 bits
     at the documented accuracy (then the clip is stored as float32 .npy)."""
     if not valid.any():
         return 0.0, DEPTH_METRIC_STEP_M
-    lo, hi = float(depth[valid].min()), float(depth[valid].max())
+    lo, hi = _masked_range(depth, valid)
     if kind == "metric":
         step = DEPTH_METRIC_STEP_M
         offset = np.floor(lo / step) * step
