@@ -1,6 +1,7 @@
 """Normal integration on the nine DiLiGenT objects (and a full 480x640 frame): MADE (mm) and seconds.
 
     python benchmarks/normal_integration.py [--json PATH] [--k 2] [--no-baseline] [--no-full-frame]
+                                            [--sequence 3]        # 480x640 frames, warm vs cold
                                             [--device cpu|cuda]   # ours on the torch backend
                                             [--jobs 2]            # + the nine on 2 processes
 
@@ -36,6 +37,7 @@ REFERENCE = {"bear": 0.334, "buddha": 1.098, "cat": 0.074, "cow": 0.058, "goblet
              "harvest": 1.838, "pot1": 0.635, "pot2": 0.220, "reading": 0.257}
 REFERENCE_SECONDS = {"all_nine": 25.5, "full_frame_480x640": 167.0}
 BASELINE = REFERENCE_SOLVER
+MOVING_ID = 2       # the procedural source's effector sphere, the part that moves between frames
 
 
 def _one_object(job) -> tuple[str, dict]:
@@ -79,6 +81,44 @@ def run_full_frame(k: float, **solver) -> dict:
             "valid_pixels": int(ok.sum())}
 
 
+def _full_frame_input(clip, t: int):
+    normal, depth = clip.normal[t].copy(), clip.depth[t]
+    normal[depth <= 0] = (0.0, 0.0, -1.0)
+    seg = clip.segmentation[t]
+    return normal, depth, seg > 0, seg == MOVING_ID    # scored: table and objects; the moving one
+
+
+def run_full_frame_sequence(k: float, frames: int = 3, **solver) -> dict:
+    """Consecutive 480x640 frames of one procedural clip (a sphere moves over the table), every
+    pixel integrated. Each frame t >= 1 is solved twice in the same run: cold (from zero, as the
+    single-frame figure) and warm (IRLS started from frame t-1's warm result and its multigrid
+    hierarchy: what a video gives for free). Errors on the table and objects (MADE, median-scale fit) must stay the same."""
+    clip = procedural_clip(frames=frames, height=480, width=640, seed=0, camera="front")
+    mask, rows, prev = np.ones(clip.depth.shape[1:], bool), [], None
+    carry = solver.get("backend", "numpy") == "numpy"     # the hierarchy too (numpy backend)
+    for t in range(frames):
+        normal, depth, scored, moving = _full_frame_input(clip, t)
+        row = {"frame": t}
+        for mode in ("cold", "warm") if t else ("cold",):
+            warm = {} if mode == "cold" else {"z0": prev.log_depth,
+                                              "multigrid": prev.multigrid if carry else None}
+            t0 = time.perf_counter()
+            res = bini(normal, mask, clip.K, k=k, **warm, **solver)
+            row[mode] = {"seconds": time.perf_counter() - t0, "iterations": res.iterations,
+                         "cg_iterations": res.cg_iterations,
+                         "made_mm": 1000 * made(res.depth, depth, scored),
+                         "made_moving_mm": 1000 * made(res.depth, depth, moving)}
+            prev = res
+        rows.append(row)
+    warm = [r["warm"] for r in rows[1:]]
+    cold = [r["cold"] for r in rows[1:]]
+    mean = lambda rs, key: float(np.mean([r[key] for r in rs]))  # noqa: E731
+    return {"frames": rows, "pixels": int(mask.size), "moving_pixels": int(moving.sum()),
+            "max_flow_px": float(np.abs(clip.flow[:-1]).max()),
+            "warm_seconds_per_frame": mean(warm, "seconds"), "cold_seconds_per_frame": mean(cold, "seconds"),
+            "warm_made_mm": mean(warm, "made_mm"), "cold_made_mm": mean(cold, "made_mm")}
+
+
 def table(rows: dict, base: dict | None) -> str:
     lines = [f"{'object':10s} {'ours mm':>9s} {'ours s':>7s} {'base mm':>9s} {'base s':>7s} {'ref mm':>7s}"]
     for name, r in rows.items():
@@ -99,6 +139,8 @@ def main(argv=None) -> int:
     ap.add_argument("--k", type=float, default=2.0)
     ap.add_argument("--no-baseline", action="store_true")
     ap.add_argument("--no-full-frame", action="store_true")
+    ap.add_argument("--sequence", type=int, default=3, help="frames of the 480x640 sequence pass "
+                                                            "(warm vs cold starts; < 2 = skip it)")
     ap.add_argument("--device", help="run ours on the torch backend on this device")
     ap.add_argument("--jobs", type=int, default=2, help="processes for the parallel pass over the "
                                                         "nine (0 = skip it)")
@@ -123,6 +165,16 @@ def main(argv=None) -> int:
         f = report["full_frame"]
         print(f"full 480x640 frame, no mask: {f['seconds']:.2f} s, {f['iterations']} IRLS iterations, "
               f"table MADE {f['made_table_mm']:.2f} mm (reference implementation: 167 s)")
+    if args.sequence > 1:
+        seq = report["full_frame_sequence"] = run_full_frame_sequence(args.k, args.sequence, **solver)
+        print(f"480x640 sequence, frames 1-{args.sequence - 1}: warm-started from the previous frame "
+              f"{seq['warm_seconds_per_frame']:.2f} s/frame (MADE {seq['warm_made_mm']:.2f} mm), "
+              f"cold {seq['cold_seconds_per_frame']:.2f} s/frame (MADE {seq['cold_made_mm']:.2f} mm)")
+        for r in seq["frames"][1:]:
+            w, c = r["warm"], r["cold"]
+            print(f"  frame {r['frame']}: warm {w['seconds']:.2f} s, {w['iterations']} IRLS / "
+                  f"{w['cg_iterations']} CG; cold {c['seconds']:.2f} s, {c['iterations']} IRLS / "
+                  f"{c['cg_iterations']} CG")
     if args.json:
         args.json.write_text(json.dumps(report, indent=2))
     return 0
