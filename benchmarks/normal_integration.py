@@ -95,13 +95,12 @@ def run_full_frame_sequence(k: float, frames: int = 3, **solver) -> dict:
     hierarchy: what a video gives for free). Errors on the table and objects (MADE, median-scale fit) must stay the same."""
     clip = procedural_clip(frames=frames, height=480, width=640, seed=0, camera="front")
     mask, rows, prev = np.ones(clip.depth.shape[1:], bool), [], None
-    carry = solver.get("backend", "numpy") == "numpy"     # the hierarchy too (numpy backend)
     for t in range(frames):
         normal, depth, scored, moving = _full_frame_input(clip, t)
         row = {"frame": t}
         for mode in ("cold", "warm") if t else ("cold",):
             warm = {} if mode == "cold" else {"z0": prev.log_depth,
-                                              "multigrid": prev.multigrid if carry else None}
+                                              "multigrid": prev.multigrid}
             t0 = time.perf_counter()
             res = bini(normal, mask, clip.K, k=k, **warm, **solver)
             row[mode] = {"seconds": time.perf_counter() - t0, "iterations": res.iterations,
