@@ -1,7 +1,7 @@
 """Normal integration on the nine DiLiGenT objects (and a full 480x640 frame): MADE (mm) and seconds.
 
     python benchmarks/normal_integration.py [--json PATH] [--k 2] [--no-baseline] [--no-full-frame]
-                                            [--sequence 3]        # 480x640 frames, warm vs cold
+                                            [--sequence 3]        # + 480x640 frames, warm vs cold
                                             [--device cpu|cuda]   # ours on the torch backend
                                             [--jobs 2]            # + the nine on 2 processes
 
@@ -91,16 +91,16 @@ def _full_frame_input(clip, t: int):
 def run_full_frame_sequence(k: float, frames: int = 3, **solver) -> dict:
     """Consecutive 480x640 frames of one procedural clip (a sphere moves over the table), every
     pixel integrated. Each frame t >= 1 is solved twice in the same run: cold (from zero, as the
-    single-frame figure) and warm (IRLS started from frame t-1's warm result and its multigrid
-    hierarchy: what a video gives for free). Errors on the table and objects (MADE, median-scale fit) must stay the same."""
+    single-frame figure) and warm (IRLS started from frame t-1's warm result: what a video gives
+    for free). Errors on the table and objects (MADE, median-scale fit) must stay the same."""
     clip = procedural_clip(frames=frames, height=480, width=640, seed=0, camera="front")
     mask, rows, prev = np.ones(clip.depth.shape[1:], bool), [], None
     for t in range(frames):
         normal, depth, scored, moving = _full_frame_input(clip, t)
         row = {"frame": t}
+        start = prev                       # frame t-1's result (its warm one from frame 2 on)
         for mode in ("cold", "warm") if t else ("cold",):
-            warm = {} if mode == "cold" else {"z0": prev.log_depth,
-                                              "multigrid": prev.multigrid}
+            warm = {} if mode == "cold" else {"z0": start.log_depth}
             t0 = time.perf_counter()
             res = bini(normal, mask, clip.K, k=k, **warm, **solver)
             row[mode] = {"seconds": time.perf_counter() - t0, "iterations": res.iterations,
@@ -138,8 +138,8 @@ def main(argv=None) -> int:
     ap.add_argument("--k", type=float, default=2.0)
     ap.add_argument("--no-baseline", action="store_true")
     ap.add_argument("--no-full-frame", action="store_true")
-    ap.add_argument("--sequence", type=int, default=3, help="frames of the 480x640 sequence pass "
-                                                            "(warm vs cold starts; < 2 = skip it)")
+    ap.add_argument("--sequence", type=int, default=0, help="frames of the 480x640 sequence pass "
+                                                            "(warm vs cold starts; off below 2)")
     ap.add_argument("--device", help="run ours on the torch backend on this device")
     ap.add_argument("--jobs", type=int, default=2, help="processes for the parallel pass over the "
                                                         "nine (0 = skip it)")

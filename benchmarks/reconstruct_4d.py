@@ -73,18 +73,11 @@ def ablation(size, frames, clips, preset, corruption="flicker") -> dict:
 
 
 def timing(size_hw, frames=3) -> dict:
-    """Seconds per frame of the default pipeline, and in the same run the baseline that builds
-    every frame's multigrid hierarchy afresh (carry_multigrid=False)."""
     clip = procedural_clip(frames=frames, height=size_hw[0], width=size_hw[1], seed=0)
     d, n = corrupt(clip.depth, clip.normal, seed=0)
-    out = {}
-    for name, carry in (("fresh_hierarchy", False), ("default", True)):
-        res = reconstruct_clip(clip.rgb, d, n, clip.K, clip.T_world_cam, flow=clip.flow,
-                               make_points=False, carry_multigrid=carry)
-        out[name] = {"seconds_per_frame": float(np.mean(res.seconds_per_frame)),
-                     "first_frame_s": res.seconds_per_frame[0], "iterations": res.iterations,
-                     "depth_checksum": float(res.depth.sum())}
-    return {**out["default"], "baseline_fresh_hierarchy": out["fresh_hierarchy"]}
+    res = reconstruct_clip(clip.rgb, d, n, clip.K, clip.T_world_cam, flow=clip.flow, make_points=False)
+    return {"seconds_per_frame": float(np.mean(res.seconds_per_frame)),
+            "first_frame_s": res.seconds_per_frame[0], "iterations": res.iterations}
 
 
 def main(argv=None) -> int:
@@ -107,10 +100,7 @@ def main(argv=None) -> int:
     if not args.no_timing:
         report["timing"] = {f"{h}x{w}": timing((h, w)) for h, w in ((256, 256), (480, 640))}
         for k, v in report["timing"].items():
-            b = v["baseline_fresh_hierarchy"]
-            print(f"time per frame at {k}: {v['seconds_per_frame']:.2f} s (IRLS its {v['iterations']}); "
-                  f"every frame's hierarchy built afresh: {b['seconds_per_frame']:.2f} s "
-                  f"(IRLS its {b['iterations']})")
+            print(f"time per frame at {k}: {v['seconds_per_frame']:.2f} s (IRLS its {v['iterations']})")
     if args.json:
         args.json.write_text(json.dumps(report, indent=2))
     return 0

@@ -128,33 +128,6 @@ def test_multigrid_refresh_refuses_another_pattern():
         mg.refresh(_random_laplacian(other, 0))
 
 
-def _system(n, mask):
-    problem = BiniProblem(n, mask, K)
-    zero = np.zeros(problem.graph.n)
-    return problem.system(problem.weights(zero, 2.0), zero, zero)[0]
-
-
-def test_hierarchy_carried_to_the_next_frame_only_on_the_same_pattern():
-    depth, n = _sphere_on_wall()
-    mask = np.ones((H, W), bool)
-    first = bini(n, mask, K, k=2.0)
-    assert isinstance(first.multigrid, GridMultigrid)
-    cold = bini(n, mask, K, k=2.0, z0=first.log_depth)
-    warm = bini(n, mask, K, k=2.0, z0=first.log_depth, multigrid=first.multigrid)
-    assert warm.multigrid is first.multigrid                 # refreshed, not rebuilt
-    np.testing.assert_allclose(warm.log_depth, cold.log_depth, atol=1e-4)
-    # Two masks with the same pixel and entry counts but different patterns: not interchangeable.
-    a, b = mask.copy(), mask.copy()
-    a[10, 10] = b[30, 40] = False
-    A, B = _system(n, a), _system(n, b)
-    assert A.nnz == B.nnz
-    res_a = bini(n, a, K, k=2.0)
-    assert res_a.multigrid.matches(A) and not res_a.multigrid.matches(B)
-    res_b = bini(n, b, K, k=2.0, multigrid=res_a.multigrid)
-    assert res_b.multigrid is not res_a.multigrid
-    np.testing.assert_allclose(res_b.log_depth, bini(n, b, K, k=2.0).log_depth, atol=1e-12)
-
-
 def test_shapes_are_checked():
     with pytest.raises(ValueError):
         bini(np.zeros((H, W, 2)), np.ones((H, W), bool), K)

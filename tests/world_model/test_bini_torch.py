@@ -60,19 +60,3 @@ def test_torch_backend_on_diligent_cow():
     ref = bini(ob.normal, ob.mask, ob.K, k=2.0)
     out = bini(ob.normal, ob.mask, ob.K, k=2.0, backend="torch", device=DEVICES[-1])
     assert abs(made(out.depth, ob.depth_gt, ob.mask) - made(ref.depth, ob.depth_gt, ob.mask)) < 1e-3
-
-
-@pytest.mark.parametrize("device", DEVICES)
-def test_torch_backend_carries_its_hierarchy_to_the_next_frame(device):
-    depth, n = _sphere_on_wall()
-    mask = np.ones((H, W), bool)
-    first = bini(n, mask, K, k=2.0, backend="torch", device=device)
-    warm = bini(n, mask, K, k=2.0, z0=first.log_depth, multigrid=first.multigrid,
-                backend="torch", device=device)
-    assert warm.multigrid is first.multigrid                     # refreshed, not rebuilt
-    ref = bini(n, mask, K, k=2.0, z0=first.log_depth, multigrid=bini(n, mask, K, k=2.0).multigrid)
-    np.testing.assert_allclose(warm.log_depth, ref.log_depth, atol=1e-6)
-    other = mask.copy()
-    other[5, 5] = False
-    moved = bini(n, other, K, k=2.0, multigrid=first.multigrid, backend="torch", device=device)
-    assert moved.multigrid is not first.multigrid                 # another pattern: rebuilt

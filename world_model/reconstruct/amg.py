@@ -121,12 +121,6 @@ class GridMultigrid:
     def refreshable(self) -> bool:
         return self._maps is not None
 
-    def matches(self, A: sp.csr_matrix) -> bool:
-        """Whether A has exactly the sparsity pattern this hierarchy was built on."""
-        first = self.levels[0].A
-        return (A.shape == first.shape and A.nnz == first.nnz
-                and np.array_equal(A.indptr, first.indptr) and np.array_equal(A.indices, first.indices))
-
     def refresh(self, A: sp.csr_matrix) -> None:
         """New values of the finest matrix, same sparsity pattern: recompute every level's operator
         and smoother on the same aggregates (a few ms, against ~10x that for a rebuild)."""

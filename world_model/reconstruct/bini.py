@@ -38,7 +38,6 @@ class BiniResult:
     cg_iterations: int
     energies: list = field(default_factory=list)
     seconds: float = 0.0
-    multigrid: object = field(default=None, repr=False)  # the last hierarchy, for the next frame
 
 
 @dataclass
@@ -146,7 +145,7 @@ def solve_bini(problem: BiniProblem, k: float = 2.0, z0: np.ndarray | None = Non
                cg_rtol: float = 1e-4, cg_maxiter: int = 200, prox: float = 1e-5,
                rebuild_after: int = 25, preconditioner: str = "multigrid",
                adaptive: float = 0.0, refresh: bool = True, backend: str = "numpy",
-               device: str | None = None, multigrid=None) -> BiniResult:
+               device: str | None = None) -> BiniResult:
     """IRLS for the bilateral energy plus data terms lam * (z - target)^2, from log-depth z0.
 
     Stops when the relative energy change falls under tol (the reference's criterion). prox adds a
@@ -162,9 +161,6 @@ def solve_bini(problem: BiniProblem, k: float = 2.0, z0: np.ndarray | None = Non
     IRLS into a worse local minimum, 1.6 -> 2.2-2.9 mm).
     backend="torch" runs the same loop on torch tensors on `device` ("cpu", "cuda", ...; see
     bini_torch.py; adaptive is not supported there).
-    multigrid: a hierarchy to start from, e.g. the previous frame's (BiniResult.multigrid, a
-    GridMultigrid or, on the torch backend, its device mirror): used (refreshed) if it was built on
-    this problem's sparsity pattern (same mask), else ignored.
     """
     t0 = time.perf_counter()
     lam, target = _data_terms(problem, lam, target)
@@ -173,19 +169,16 @@ def solve_bini(problem: BiniProblem, k: float = 2.0, z0: np.ndarray | None = Non
             raise ValueError("adaptive inner tolerances are not supported by the torch backend")
         from .bini_torch import solve_bini_torch
         return solve_bini_torch(problem, k, z0, lam, target, max_iter, tol, cg_rtol, cg_maxiter,
-                                prox, rebuild_after, preconditioner, refresh, device, multigrid)
+                                prox, rebuild_after, preconditioner, refresh, device)
     if backend != "numpy":
         raise ValueError(f"backend must be 'numpy' or 'torch', got {backend!r}")
     z = np.zeros(problem.graph.n) if z0 is None else np.asarray(z0, np.float64).copy()
     w = problem.weights(z, k)
     energies = [problem.energy(z, w, lam, target)]
-    mg, cg_total, it = multigrid, 0, 0
+    mg, cg_total, it = None, 0, 0
     for it in range(1, max_iter + 1):
         mu = prox * problem.scale if (it > 1 or z0 is not None) else 0.0
         A, b = problem.system(w, lam + mu, (lam * target + mu * z) / np.maximum(lam + mu, 1e-300))
-        if it == 1 and mg is not None and not (isinstance(mg, GridMultigrid) and refresh
-                                                and mg.refreshable and mg.matches(A)):
-            mg = None         # built for another mask (or not refreshable): build a new one
         if preconditioner == "jacobi":
             mg = _jacobi(A)
         elif mg is None:
@@ -207,8 +200,7 @@ def solve_bini(problem: BiniProblem, k: float = 2.0, z0: np.ndarray | None = Non
             break
     depth = np.zeros(problem.graph.mask.shape)
     depth[problem.graph.rows, problem.graph.cols] = np.exp(z)
-    return BiniResult(depth, z, it, cg_total, energies, time.perf_counter() - t0,
-                      mg if preconditioner != "jacobi" else None)
+    return BiniResult(depth, z, it, cg_total, energies, time.perf_counter() - t0)
 
 
 # The reference implementation's stopping behaviour (benchmarks/README.md): Jacobi-preconditioned CG

@@ -119,13 +119,6 @@ class TorchMultigrid:
             })
         self.has_bottom_solve = mg._chol is not None
 
-    def matches(self, indptr, indices) -> bool:
-        """Whether a finest matrix with this CSR pattern (device tensors) is the one mirrored."""
-        lev = self.levels[0]
-        return (indptr.device == lev["indptr"].device and indices.numel() == lev["nnz"]
-                and bool(self.torch.equal(indptr, lev["indptr"]))
-                and bool(self.torch.equal(indices, lev["indices"])))
-
     def refresh(self, values) -> None:
         """Every level's operator and smoother from the finest matrix's values (float64)."""
         torch = self.torch
@@ -191,9 +184,8 @@ def _host_matrix(tp: TorchProblem, values) -> sp.csr_matrix:
 
 
 def solve_bini_torch(problem, k, z0, lam, target, max_iter, tol, cg_rtol, cg_maxiter, prox,
-                     rebuild_after, preconditioner, refresh, device, multigrid=None):
-    """bini.solve_bini's loop on `device` (arguments as there, already validated); multigrid: a
-    TorchMultigrid from an earlier result, used if it mirrors this problem's pattern."""
+                     rebuild_after, preconditioner, refresh, device):
+    """bini.solve_bini's loop on `device` (arguments as there, already validated)."""
     import torch
 
     from .bini import BiniResult
@@ -206,8 +198,6 @@ def solve_bini_torch(problem, k, z0, lam, target, max_iter, tol, cg_rtol, cg_max
     w = tp.weights(z, k)
     energies = [tp.energy(z, w, lam_t, target_t)]
     mg, cg_total, it = None, 0, 0
-    if isinstance(multigrid, TorchMultigrid) and refresh and multigrid.matches(tp.indptr, tp.indices):
-        mg = multigrid
     for it in range(1, max_iter + 1):
         mu = prox * tp.scale if (it > 1 or z0 is not None) else 0.0
         lam_it = lam_t + mu
@@ -234,5 +224,4 @@ def solve_bini_torch(problem, k, z0, lam, target, max_iter, tol, cg_rtol, cg_max
     zz = z.cpu().numpy()
     depth = np.zeros(problem.graph.mask.shape)
     depth[problem.graph.rows, problem.graph.cols] = np.exp(zz)
-    return BiniResult(depth, zz, it, cg_total, energies, time.perf_counter() - t0,
-                      mg if preconditioner != "jacobi" else None)
+    return BiniResult(depth, zz, it, cg_total, energies, time.perf_counter() - t0)

@@ -61,25 +61,23 @@ def _frame_terms(w: TemporalWeights, dyn, bg, given, warped, use_consistency, us
 
 
 def refine_frame(normal, mask, K, given, lam, target, weights: TemporalWeights, **solver):
-    """One frame's solve (initialised with the given depth, as the paper does); returns the
-    BiniResult (refined depth [H,W], iterations, and the multigrid hierarchy for the next frame)."""
+    """One frame's solve; returns (refined depth [H,W], IRLS iterations)."""
     problem = BiniProblem(normal, mask, K)
-    return solve_bini(problem, k=weights.k, z0=np.log(given[mask]), lam=lam[mask],
-                      target=target[mask], **solver)
+    res = solve_bini(problem, k=weights.k, z0=np.log(given[mask]), lam=lam[mask],
+                     target=target[mask], **solver)
+    return res.depth, res.iterations
 
 
 def reconstruct_clip(rgb, depth, normal, K, T_world_cam, flow=None, depth_kind="metric",
                      preset="rlbench", near=None, far=None, reference_depth=None,
                      valid=None, use_consistency=True, use_regularisation=True,
-                     make_points=True, carry_multigrid=True, **solver) -> ClipResult:
+                     make_points=True, **solver) -> ClipResult:
     """Refine a clip's depth with normals and flow, and build its 4D point cloud.
 
     rgb [T,H,W,3] uint8; depth [T,H,W] of depth_kind ("metric", "relative", "disparity": see
     depth_kind.py, near/far or reference_depth make it metric); normal [T,H,W,3] camera frame
     (OpenCV, facing the camera); K [3,3]; T_world_cam [T,4,4]; flow [T,H,W,2] forward flow
     (t -> t+1) or None for DIS flow on the RGB. preset: "rt1", "bridge", "rlbench" or weights.
-    carry_multigrid: start each frame's solver from the previous frame's multigrid hierarchy
-    when the mask is unchanged (results equal to the solver's tolerance).
     """
     _check_clip(rgb, depth, normal, K, T_world_cam)
     w = get_preset(preset)
@@ -90,19 +88,14 @@ def reconstruct_clip(rgb, depth, normal, K, T_world_cam, flow=None, depth_kind="
     if valid is not None:
         ok_all &= valid
     out = ClipResult(np.zeros(depth.shape), dynamic=dyn, background=bg)
-    # Consecutive frames with the same mask have the same sparsity pattern: each solve starts from
-    # the previous frame's multigrid hierarchy (refreshed, not rebuilt).
-    carry = carry_multigrid and solver.get("preconditioner", "multigrid") == "multigrid"
-    mg = None
     for i in range(depth.shape[0]):
         t0 = time.perf_counter()
         warped = warp_depth(out.depth[i - 1], back[i]) if i > 0 else None
         lam, target = _frame_terms(w, dyn[i], bg[i], np.where(ok_all[i], given_all[i], 1.0), warped,
                                    use_consistency, use_regularisation)
-        res = refine_frame(normal[i], ok_all[i], K, np.where(ok_all[i], given_all[i], 1.0),
-                           lam, target, w, **solver, **({"multigrid": mg} if carry else {}))
-        out.depth[i], mg = res.depth, res.multigrid
-        out.iterations.append(res.iterations)
+        out.depth[i], its = refine_frame(normal[i], ok_all[i], K, np.where(ok_all[i], given_all[i], 1.0),
+                                         lam, target, w, **solver)
+        out.iterations.append(its)
         out.seconds_per_frame.append(time.perf_counter() - t0)
         if make_points:
             p, c = frame_points(out.depth[i], K, T_world_cam[i], rgb[i])
