@@ -1,6 +1,6 @@
 """Synthetic PyBullet suite: expert success per task, episodes/hour, frames/s, pipeline overhead.
 
-    python benchmarks/generate.py [--seeds 100] [--episodes 16] [--recipe recipes/pybullet_suite.yaml]
+    python benchmarks/generate.py [--seeds 100] [--episodes 32] [--recipe recipes/pybullet_suite.yaml]
                                   [--jobs 2] [--json PATH] [--skip-success] [--skip-throughput]
 
 - success: each task's scripted expert over `--seeds` seeds (simulation only, first attempt, no
@@ -209,8 +209,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=100)
     ap.add_argument("--tasks", nargs="*", help="success for these tasks only (default: all)")
     ap.add_argument("--jobs", type=int, default=2, help="processes for the success rates")
-    ap.add_argument("--episodes", type=int, default=16,
-                    help="fewer make the 2-worker row granularity-bound (8: 4 tasks of uneven cost)")
+    ap.add_argument("--episodes", type=int, default=32,
+                    help="fewer make the 2-worker row granularity-bound (the suite recipe has 120; "
+                         "16 give 9 tasks of uneven cost, 8 give 5)")
     ap.add_argument("--recipe", type=Path, default=SUITE)
     ap.add_argument("--json", dest="json_path")
     ap.add_argument("--skip-success", action="store_true")
