@@ -44,3 +44,13 @@ def test_level_counts_hand_case():
     counts = codecs.level_counts(q)
     assert counts.shape == (65536,) and counts.dtype == np.int64
     assert (counts[0], counts[1], counts[65535], counts.sum()) == (2, 3, 1, 6)
+
+
+def test_level_counts_exact_past_float32_counting():
+    """calcHist counts in float32; clips of 2**24 pixels or more are counted exactly another way."""
+    from dataengine import codecs
+
+    q = np.zeros((1, 4096, 4097), np.uint16)      # 16.8 M pixels, all on one level
+    q[0, 0, :3] = (7, 7, 65535)
+    counts = codecs.level_counts(q)
+    assert (counts[0], counts[7], counts[65535]) == (q.size - 3, 2, 1) and counts.sum() == q.size
