@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from dataengine.stats import depth_stats, merge_depth
 
@@ -19,20 +20,21 @@ def test_merge_depth_adds_counts_and_keeps_extremes():
     assert sum(m["hist"].values()) == 3
 
 
-def test_stats_from_levels_are_the_stats_of_the_stored_depth():
+@pytest.mark.parametrize("kind, high", [("metric", 2.5), ("relative", 1.0)])
+def test_stats_from_levels_are_the_stats_of_the_stored_depth(kind, high):
     from dataengine import codecs
     from dataengine.stats import depth_stats_from_levels
 
     rng = np.random.default_rng(1)
-    depth = rng.uniform(0.3, 2.5, (3, 16, 20)).astype(np.float32)
+    depth = rng.uniform(0.3, high, (3, 16, 20)).astype(np.float32)
     depth[0, :2] = 0.0                                  # invalid rows
-    depth[1, 3, 4] = 1.0                                # exactly on a bin edge (edge 500)
+    depth[1, 3, 4] = 1.0 if kind == "metric" else 0.5   # exactly on a bin edge
     valid = depth > 0
-    offset, step = codecs.depth_quantisation(depth, valid, "metric")
+    offset, step = codecs.depth_quantisation(depth, valid, kind)
     q = codecs.depth_levels(depth, valid, offset, step)
-    got = depth_stats_from_levels(codecs.level_counts(q), offset, step, "metric")
+    got = depth_stats_from_levels(codecs.level_counts(q), offset, step, kind)
     stored = np.where(q > 0, offset + (q.astype(np.float64) - 1) * step, 0.0)
-    assert got == depth_stats(stored, q > 0, "metric")
+    assert got == depth_stats(stored, q > 0, kind)
     assert got["invalid"] == 40 and got["count"] == depth.size - 40
     assert abs(got["min"] - depth[valid].min()) <= step / 2 + 1e-9
 
