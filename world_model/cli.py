@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 
 class InputError(Exception):
@@ -129,11 +130,15 @@ def _solved(jobs, workers: int):
 
 
 def _write_clip(args, job, res, rec) -> None:
+    from dataengine.codecs import encode_npy
+    from dataengine.shards import atomic_write_bytes
+
     from .reconstruct.pointcloud import log_rerun, write_clip_ply
 
     folder = args.out / _folder(job["key"])
     folder.mkdir(parents=True, exist_ok=True)
-    np.save(folder / "depth.npy", res.depth.astype(np.float32))
+    # Temporary name, fsync, rename: a killed run never leaves a truncated depth.npy behind.
+    atomic_write_bytes(folder / "depth.npy", encode_npy(res.depth.astype(np.float32)))
     if not args.no_ply:
         write_clip_ply(folder, res.points, res.colors)
     if rec is not None:
@@ -152,8 +157,21 @@ def _torch_solver(device: str) -> dict:
     return {"backend": "torch", "device": device}
 
 
+def _expected_clips(ds, args) -> int | None:
+    """How many clips the run will solve, for the progress bar (None when unknown: no manifest)."""
+    try:
+        total = len(ds)
+    except TypeError:
+        total = None
+    for limit in (len(set(args.keys)) if args.keys else None, args.samples):
+        if limit is not None:
+            total = limit if total is None else min(total, limit)
+    return total
+
+
 def cmd_reconstruct(args) -> int:
     from dataengine import open_dataset
+    from dataengine.shards import atomic_write_bytes
     from .reconstruct.presets import get_preset
 
     src = Path(args.source)
@@ -186,6 +204,8 @@ def cmd_reconstruct(args) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     wanted = set(args.keys) if args.keys else None
     done, summary = [], {}
+    bar = tqdm(total=_expected_clips(ds, args), unit="clip", desc="reconstruct", file=sys.stderr,
+               dynamic_ncols=True)
     try:
         for job, res, seconds in _solved(_jobs(ds, args, preset, solver), args.workers):
             key = job["key"]
@@ -196,12 +216,15 @@ def cmd_reconstruct(args) -> int:
                             "seconds": seconds,
                             "points_per_frame": [int(len(p)) for p in res.points]}
             done.append(key)
-            print(f"{key}: {res.depth.shape[0]} frames, {seconds:.2f} s -> {args.out / _folder(key)}")
+            bar.update(1)
+            bar.write(f"{key}: {res.depth.shape[0]} frames, {seconds:.2f} s -> {args.out / _folder(key)}",
+                      file=sys.stdout)
     except InputError:
         raise
     except (OSError, ValueError, KeyError, RuntimeError) as exc:  # corrupt shard, bad sample, ...
         raise InputError(f"{args.source}: {exc}") from None
     finally:
+        bar.close()
         if rec is not None:
             rec.flush()
             rec.disconnect()
@@ -209,8 +232,8 @@ def cmd_reconstruct(args) -> int:
         raise InputError(f"{args.source}: no sample with key(s) {', '.join(sorted(wanted - set(done)))}")
     if not done:
         raise InputError(f"{args.source}: no samples to reconstruct")
-    (args.out / "summary.json").write_text(json.dumps({"preset": args.preset, "clips": summary},
-                                                      indent=2))
+    atomic_write_bytes(args.out / "summary.json",
+                       json.dumps({"preset": args.preset, "clips": summary}, indent=2).encode())
     if args.rrd:
         print(f"saved {args.rrd}")
     return 0

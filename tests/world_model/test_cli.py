@@ -22,13 +22,16 @@ def dataset(tmp_path_factory):
     return out
 
 
-def test_reconstruct_dataset_writes_depth_ply_and_rrd(dataset, tmp_path):
+def test_reconstruct_dataset_writes_depth_ply_and_rrd(dataset, tmp_path, capsys):
     from dataengine import open_dataset
 
     out = tmp_path / "rec"
     rrd = tmp_path / "clip.rrd"
     assert main(["reconstruct", str(dataset), "--out", str(out), "--samples", "2",
                  "--rrd", str(rrd)]) == 0
+    err = capsys.readouterr().err
+    assert "reconstruct" in err and "2/2" in err and ("clip/s" in err or "s/clip" in err)  # rate
+    assert not [p for p in out.rglob("*") if p.name.startswith(".")]    # no temporary files left
     summary = json.loads((out / "summary.json").read_text())["clips"]
     assert len(summary) == 2
     items = {it["key"]: it for it in open_dataset(dataset, modalities=["depth"])}

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from dataengine.geometry import backproject, transform_points
+from dataengine.shards import atomic_write_bytes
 
 
 def frame_points(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray, rgb: np.ndarray,
@@ -39,9 +40,7 @@ def write_ply(path: str | Path, points: np.ndarray, colors: np.ndarray | None = 
               "end_header\n")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as f:
-        f.write(header.encode("ascii"))
-        f.write(rec.tobytes())
+    atomic_write_bytes(path, header.encode("ascii") + rec.tobytes())   # never half a file
     return path
 
 
