@@ -29,7 +29,8 @@ class CameraClip:
     segmentation_labels: dict[int, str] = field(default_factory=dict)
     valid: np.ndarray | None = None    # [T,H,W] bool: pixels with trusted geometry
     flow_backward: np.ndarray | None = None  # [T,H,W,2] float32, backward flow t -> t-1 (first = 0)
-    flow_valid: np.ndarray | None = None     # [T,H,W] bool: forward flow passes the fwd-bwd check
+    flow_valid: np.ndarray | None = None     # [T,H,W] bool: forward flow trusted (estimated: fwd-bwd
+    #                                          check; exact PyBullet flow: visible at t+1)
     provenance: dict[str, Any] = field(default_factory=dict)  # per-modality estimator identity
 
     @property

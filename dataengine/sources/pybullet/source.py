@@ -17,6 +17,7 @@ from . import cameras as cams
 from . import sim
 from .controller import Runner, restore
 from .distractors import add_distractors
+from .flow import clip_flows
 from .keyframes import discover
 from .normals import ShapeCache, link_pose
 from .randomization import Randomization, sample_appearance
@@ -41,6 +42,7 @@ class PyBulletParams(SourceParams):
     # cast (slow reference); "depth": geometry.depth_to_normals everywhere; "none": no normals
     normals: Literal["geometry", "geometry_raycast", "raycast", "depth", "none"] = "geometry"
     segmentation: bool = True                            # instance masks (+ labels)
+    flow: bool = False          # exact forward/backward flow + visibility from the links' motion
     shadows: bool = False
     ray_threads: int = Field(1, ge=0, le=64)             # rayTestBatch threads (0 = all cores)
     randomization: Randomization = Randomization()
@@ -182,6 +184,10 @@ class PyBulletSource:
                         if shapes.get(u, link) is not None]
         fixed = spec.T_static is not None
         live = p.normals in ("raycast", "geometry_raycast")
+        raws = np.empty((T, H, W), np.int32) if p.flow else None
+        rigid_links = [(u, link) for u in moving      # every link that moves, for exact flow
+                       for link in range(-1, pybullet.getNumJoints(u, physicsClientId=cid))]
+        link_poses_t = []
 
         def convert(t, f, captured, link_poses):
             rgba, zbuf, raw = captured
@@ -202,6 +208,8 @@ class PyBulletSource:
                                                              p.ray_threads, p.normals)
             if seg is not None:
                 scene.instance_ids(raw, out=seg[t])
+            if raws is not None:
+                raws[t] = raw
             last[0] = raw
 
         last = [None]
@@ -209,6 +217,8 @@ class PyBulletSource:
         for t, f in enumerate(frames):
             restore(cid, f.bodies)      # the robot is among the moving bodies
             poses[t] = spec.T_static if fixed else cams.wrist_pose(*f.hand)
+            if p.flow:
+                link_poses_t.append({k: link_pose(cid, *k) for k in rigid_links})
             captured = cams.capture(cid, poses[t], spec.proj, W, H, light, p.shadows)
             if live:
                 convert(t, f, captured, None)
@@ -225,8 +235,12 @@ class PyBulletSource:
             provenance["normal"] = {"name": normal_name}
         if seg is not None:
             provenance["segmentation"] = {"name": "pybullet_segmentation_mask"}
+        flows = (None, None, None)
+        if p.flow:
+            flows = clip_flows(depth, raws, spec.K, poses, link_poses_t)
+            provenance["flow"] = {"name": "pybullet_rigid_links"}
         return CameraClip(
             name=spec.name, rgb=rgb, K=spec.K, T_world_cam=poses, depth=depth, depth_kind="metric",
             normal=normal, segmentation=seg,
             segmentation_labels=dict(scene.labels) if seg is not None else {}, valid=valid,
-            provenance=provenance)
+            flow=flows[0], flow_backward=flows[1], flow_valid=flows[2], provenance=provenance)
