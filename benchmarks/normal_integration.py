@@ -1,9 +1,11 @@
 """Normal integration on the nine DiLiGenT objects (and a full 480x640 frame): MADE (mm) and seconds.
 
     python benchmarks/normal_integration.py [--json PATH] [--k 2] [--no-baseline] [--no-full-frame]
+                                            (full frames: procedural and PyBullet, 480x640)
                                             [--sequence 3]        # + 480x640 frames, warm vs cold
                                             [--device cpu|cuda]   # ours on the torch backend
                                             [--jobs 2]            # + the nine on 2 processes
+                                            [--tolerance-spread]  # + inner tolerance x0.8-1.25
 
 "objects" holds ours (multigrid-preconditioned BiNI); "baseline" the same energy solved the plain way
 (Jacobi-preconditioned CG, rtol 1e-3: the reference implementation's solver) in this process;
@@ -81,6 +83,35 @@ def run_full_frame(k: float, **solver) -> dict:
             "valid_pixels": int(ok.sum())}
 
 
+def run_robot_frame(k: float, **solver) -> dict:
+    """A 480x640 PyBullet frame (pick_and_place, front camera): every pixel is real geometry (table,
+    floor, walls, the Panda, objects), integrated with no mask. Normal integration fixes each part
+    separated by depth discontinuities only up to its own scale, so parts are scored one by one
+    (MADE after each part's own median scale, relative to its depth) and the table in mm."""
+    from dataengine.sources import make_source
+
+    params = {"tasks": ["pick_and_place"], "cameras": ["front"], "height": 480, "width": 640,
+              "max_frames": 2}
+    cam = make_source("pybullet", "robot_frame", params).episode(0, 0).cameras[0]
+    depth, seg = cam.depth[0].astype(np.float64), cam.segmentation[0]
+    t0 = time.perf_counter()
+    res = bini(cam.normal[0].astype(np.float64), np.ones(depth.shape, bool), cam.K, k=k, **solver)
+    sec = time.perf_counter() - t0
+    parts = {}
+    for sid, name in sorted(cam.segmentation_labels.items()):
+        m = seg == sid
+        if m.sum() >= 1000:     # parts big enough to score
+            parts[name] = {"pixels": int(m.sum()),
+                           "relative_error": made(res.depth, depth, m) / float(np.mean(depth[m]))}
+    return {"seconds": sec, "iterations": res.iterations, "cg_iterations": res.cg_iterations,
+            "pixels": int(depth.size), "parts": parts,
+            "made_table_mm": 1000 * made(res.depth, depth, seg == _label_id(cam, "table"))}
+
+
+def _label_id(cam, name: str) -> int:
+    return next(i for i, n in cam.segmentation_labels.items() if n == name)
+
+
 def _full_frame_input(clip, t: int):
     normal, depth = clip.normal[t].copy(), clip.depth[t]
     normal[depth <= 0] = (0.0, 0.0, -1.0)
@@ -118,6 +149,30 @@ def run_full_frame_sequence(k: float, frames: int = 3, **solver) -> dict:
             "warm_made_mm": mean(warm, "made_mm"), "cold_made_mm": mean(cold, "made_mm")}
 
 
+SPREAD_FACTORS = (0.8, 0.9, 1.0, 1.1, 1.25)
+
+
+def run_tolerance_spread(k: float) -> dict:
+    """How much each object's error depends on solver detail: ours and the reference behaviour, each
+    with its inner CG tolerance scaled by 0.8-1.25 (the same energy, stopping rule and data). A
+    solver whose figures swing under that is reporting where its inexact solves stopped."""
+    out = {}
+    for label, solver in (("ours", {"cg_rtol": 1e-4}), ("reference_behaviour", dict(BASELINE))):
+        runs = [run_objects(k, **{**solver, "cg_rtol": f * solver["cg_rtol"]}) for f in SPREAD_FACTORS]
+        out[label] = {n: {"min_mm": min(r[n]["made_mm"] for r in runs),
+                          "max_mm": max(r[n]["made_mm"] for r in runs)} for n in OBJECTS}
+    return {"factors": list(SPREAD_FACTORS), **out}
+
+
+def spread_table(spread: dict) -> str:
+    lines = [f"{'object':10s} {'ours min-max mm':>18s} {'ref-behaviour min-max mm':>26s} {'ref mm':>7s}"]
+    for n in OBJECTS:
+        o, r = spread["ours"][n], spread["reference_behaviour"][n]
+        lines.append(f"{n:10s} {o['min_mm']:8.3f}-{o['max_mm']:.3f} {r['min_mm']:16.3f}-{r['max_mm']:.3f}"
+                     f" {REFERENCE[n]:7.3f}")
+    return "\n".join(lines)
+
+
 def table(rows: dict, base: dict | None) -> str:
     lines = [f"{'object':10s} {'ours mm':>9s} {'ours s':>7s} {'base mm':>9s} {'base s':>7s} {'ref mm':>7s}"]
     for name, r in rows.items():
@@ -141,6 +196,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sequence", type=int, default=0, help="frames of the 480x640 sequence pass "
                                                             "(warm vs cold starts; off below 2)")
     ap.add_argument("--device", help="run ours on the torch backend on this device")
+    ap.add_argument("--tolerance-spread", action="store_true",
+                    help="+ the nine with each solver's inner tolerance scaled by 0.8-1.25")
     ap.add_argument("--jobs", type=int, default=2, help="processes for the parallel pass over the "
                                                         "nine (0 = skip it)")
     args = ap.parse_args(argv)
@@ -164,6 +221,11 @@ def main(argv=None) -> int:
         f = report["full_frame"]
         print(f"full 480x640 frame, no mask: {f['seconds']:.2f} s, {f['iterations']} IRLS iterations, "
               f"table MADE {f['made_table_mm']:.2f} mm (reference implementation: 167 s)")
+        r = report["robot_frame"] = run_robot_frame(args.k, **solver)
+        print(f"PyBullet 480x640 frame (every pixel real geometry), no mask: {r['seconds']:.2f} s, "
+              f"{r['iterations']} IRLS iterations, table MADE {r['made_table_mm']:.2f} mm; error per "
+              "part (own scale, relative): " + ", ".join(f"{n} {v['relative_error']:.4f}"
+                                                       for n, v in r["parts"].items()))
     if args.sequence > 1:
         seq = report["full_frame_sequence"] = run_full_frame_sequence(args.k, args.sequence, **solver)
         print(f"480x640 sequence, frames 1-{args.sequence - 1}: warm-started from the previous frame "
@@ -174,6 +236,10 @@ def main(argv=None) -> int:
             print(f"  frame {r['frame']}: warm {w['seconds']:.2f} s, {w['iterations']} IRLS / "
                   f"{w['cg_iterations']} CG; cold {c['seconds']:.2f} s, {c['iterations']} IRLS / "
                   f"{c['cg_iterations']} CG")
+    if args.tolerance_spread:
+        report["tolerance_spread"] = run_tolerance_spread(args.k)
+        print("inner tolerance x" + "/".join(f"{f:g}" for f in SPREAD_FACTORS) + ":")
+        print(spread_table(report["tolerance_spread"]))
     if args.json:
         args.json.write_text(json.dumps(report, indent=2))
     return 0

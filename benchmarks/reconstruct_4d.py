@@ -1,7 +1,11 @@
 """4D reconstruction ablation on synthetic clips with ground truth (the paper's loss ablation).
 
-    python benchmarks/reconstruct_4d.py [--json PATH] [--size 96] [--frames 8] [--clips 3] [--preset rlbench]
-        [--corruption flicker|noise] [--no-timing]
+    python benchmarks/reconstruct_4d.py [--json PATH] [--scene pybullet|procedural] [--size 64]
+        [--frames 8] [--clips 6] [--preset rlbench] [--corruption flicker|noise] [--no-timing]
+
+Scenes: `pybullet` (default): 8 consecutive frames (10 fps) of PyBullet expert episodes, the front
+camera, one task per clip (pick_and_place, push_button, open_drawer, ...), exact flow from the links'
+motion; `procedural`: the procedural source's table and spheres, one moving.
 
 Depth and normals are corrupted like generated videos (per-frame scale/shift flicker, blur, noise),
 then reconstructed with: raw depth, per-frame integration only, + consistency, + regularisation.
@@ -28,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from dataengine.geometry import depth_to_normals  # noqa: E402
 from world_model import metrics as M  # noqa: E402
 from world_model.reconstruct.pointcloud import frame_points  # noqa: E402
-from world_model.reconstruct.synthetic import corrupt, procedural_clip  # noqa: E402
+from world_model.reconstruct.synthetic import corrupt, procedural_clip, pybullet_clip  # noqa: E402
 from world_model.reconstruct.temporal import reconstruct_clip  # noqa: E402
 
 VARIANTS = {"integration": dict(use_consistency=False, use_regularisation=False),
@@ -40,16 +44,21 @@ def evaluate(clip, D) -> dict:
     ok = clip.depth > 0
     T = len(D)
     ar = [M.abs_rel(D[t], clip.depth[t], ok[t]) for t in range(T)]
+    still, moving = ok & ~clip.moving, ok & clip.moving
+    ar_still = [M.abs_rel(D[t], clip.depth[t], still[t]) for t in range(T) if still[t].any()]
+    ar_moving = [M.abs_rel(D[t], clip.depth[t], moving[t]) for t in range(T) if moving[t].any()]
     d1 = [M.delta1(D[t], clip.depth[t], ok[t]) for t in range(T)]
     nm = [M.normal_metrics(depth_to_normals(D[t].astype(np.float32), clip.K), clip.normal[t], ok[t])
           for t in range(T)]
     ch = [M.chamfer_l1(frame_points(D[t], clip.K, clip.T_world_cam[t], clip.rgb[t])[0],
                        frame_points(clip.depth[t], clip.K, clip.T_world_cam[t], clip.rgb[t])[0])
           for t in range(T)]
-    bg = ok & (clip.segmentation != 2)
+    bg = ok & ~clip.moving
     with np.errstate(divide="ignore", invalid="ignore"):
         med = [np.median(np.log(D[t][bg[t]] / clip.depth[t][bg[t]])) for t in range(T)]
-    return {"abs_rel": float(np.mean(ar)), "delta1": float(np.mean(d1)),
+    return {"abs_rel": float(np.mean(ar)), "abs_rel_static": float(np.mean(ar_still)),
+            "abs_rel_moving": float(np.mean(ar_moving)) if ar_moving else float("nan"),
+            "delta1": float(np.mean(d1)),
             "normal_mean_deg": float(np.mean([n["mean_deg"] for n in nm])),
             "normal_pct_11_25": float(np.mean([n["pct_11_25"] for n in nm])),
             "chamfer_l1_mm": 1000 * float(np.mean(ch)), "flicker": float(np.std(med))}
@@ -59,21 +68,31 @@ CORRUPTIONS = {"flicker": {},  # per-frame scale +-5 %, shift +-2 cm, blur, 1 % 
                "noise": dict(flicker=0.0, shift=0.0, noise=0.03)}  # no scale flicker, 3 % noise
 
 
-def ablation(size, frames, clips, preset, corruption="flicker") -> dict:
+TASKS = ["pick_and_place", "push_button", "open_drawer", "stack_blocks", "close_box", "lid_off"]
+
+
+def make_clip(scene, seed, frames, height, width, subsample=False):
+    if scene == "procedural":
+        return procedural_clip(frames=frames, height=height, width=width, seed=seed)
+    return pybullet_clip(frames=frames, height=height, width=width, seed=seed,
+                         task=TASKS[seed % len(TASKS)], subsample=subsample)
+
+
+def ablation(size, frames, clips, preset, corruption="flicker", scene="pybullet") -> dict:
     rows = {k: [] for k in ["raw", *VARIANTS]}
     for seed in range(clips):
-        clip = procedural_clip(frames=frames, height=size, width=size, seed=seed)
+        clip = make_clip(scene, seed, frames, size, size)
         d, n = corrupt(clip.depth, clip.normal, seed=100 + seed, **CORRUPTIONS[corruption])
         rows["raw"].append(evaluate(clip, d))
         for name, kw in VARIANTS.items():
             res = reconstruct_clip(clip.rgb, d, n, clip.K, clip.T_world_cam, flow=clip.flow,
                                    preset=preset, make_points=False, **kw)
             rows[name].append(evaluate(clip, res.depth))
-    return {k: {m: float(np.mean([r[m] for r in v])) for m in v[0]} for k, v in rows.items()}
+    return {k: {m: float(np.nanmean([r[m] for r in v])) for m in v[0]} for k, v in rows.items()}
 
 
-def timing(size_hw, frames=3) -> dict:
-    clip = procedural_clip(frames=frames, height=size_hw[0], width=size_hw[1], seed=0)
+def timing(size_hw, frames=3, scene="pybullet") -> dict:
+    clip = make_clip(scene, 0, frames, *size_hw, subsample=True)
     d, n = corrupt(clip.depth, clip.normal, seed=0)
     res = reconstruct_clip(clip.rgb, d, n, clip.K, clip.T_world_cam, flow=clip.flow, make_points=False)
     return {"seconds_per_frame": float(np.mean(res.seconds_per_frame)),
@@ -83,22 +102,24 @@ def timing(size_hw, frames=3) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--json", type=Path)
-    ap.add_argument("--size", type=int, default=96)
+    ap.add_argument("--scene", default="pybullet", choices=["pybullet", "procedural"])
+    ap.add_argument("--size", type=int, default=64)
     ap.add_argument("--frames", type=int, default=8)
-    ap.add_argument("--clips", type=int, default=3)
+    ap.add_argument("--clips", type=int, default=6)
     ap.add_argument("--preset", default="rlbench")
     ap.add_argument("--corruption", default="flicker", choices=sorted(CORRUPTIONS))
     ap.add_argument("--no-timing", action="store_true")
     args = ap.parse_args(argv)
-    res = ablation(args.size, args.frames, args.clips, args.preset, args.corruption)
+    res = ablation(args.size, args.frames, args.clips, args.preset, args.corruption, args.scene)
     keys = list(next(iter(res.values())))
     print(f"{'variant':16s} " + " ".join(f"{k:>16s}" for k in keys))
     for name, r in res.items():
         print(f"{name:16s} " + " ".join(f"{r[k]:16.4f}" for k in keys))
-    report = {"ablation": res, "size": args.size, "frames": args.frames, "clips": args.clips,
+    report = {"ablation": res, "scene": args.scene, "size": args.size, "frames": args.frames, "clips": args.clips,
               "preset": args.preset, "corruption": args.corruption}
     if not args.no_timing:
-        report["timing"] = {f"{h}x{w}": timing((h, w)) for h, w in ((256, 256), (480, 640))}
+        report["timing"] = {f"{h}x{w}": timing((h, w), scene=args.scene)
+                            for h, w in ((256, 256), (480, 640))}
         for k, v in report["timing"].items():
             print(f"time per frame at {k}: {v['seconds_per_frame']:.2f} s (IRLS its {v['iterations']})")
     if args.json:

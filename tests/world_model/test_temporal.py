@@ -82,3 +82,21 @@ def test_relative_depth_clip_with_near_far():
     res = reconstruct_clip(clip.rgb, rel, clip.normal, clip.K, clip.T_world_cam, flow=clip.flow,
                            depth_kind="relative", near=near, far=far, valid=ok, make_points=False)
     assert M.abs_rel(res.depth[1], clip.depth[1], ok[1]) < 0.01
+
+
+def test_pybullet_clip_is_a_busy_window_with_exact_flow():
+    pytest.importorskip("pybullet")
+    from world_model.reconstruct.synthetic import pybullet_clip
+
+    clip = pybullet_clip(frames=4, height=32, width=32, seed=0)
+    assert clip.depth.shape == (4, 32, 32) and clip.flow.shape == (4, 32, 32, 2)
+    assert np.all(clip.flow[-1] == 0) and (clip.depth > 0).all()
+    assert clip.moving.sum((1, 2)).min() > 0          # the arm moves in every frame of the window
+    speed = np.linalg.norm(clip.flow[:-1], axis=-1)
+    assert not (speed[~clip.moving[:-1]] > 0.5).any()  # moving covers everything the flow moves
+    # the exact flow carries frame t's moving points onto frame t+1's depth
+    t = 1
+    v, u = np.nonzero(clip.moving[t] & (speed[t] > 0.5))
+    uu = np.clip(np.rint(u + clip.flow[t][v, u, 0]).astype(int), 0, 31)
+    vv = np.clip(np.rint(v + clip.flow[t][v, u, 1]).astype(int), 0, 31)
+    assert np.median(np.abs(clip.depth[t + 1][vv, uu] - clip.depth[t][v, u])) < 0.05

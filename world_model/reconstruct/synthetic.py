@@ -1,7 +1,9 @@
 """Synthetic clips with ground truth for tests and the ablation benchmark.
 
-Scenes come from the data engine's procedural source (exact depth/normals, static camera, one moving
-sphere); the exact forward flow follows from the sphere's path. corrupt() makes depth and normals wrong
+Scenes come from the data engine's sources: the PyBullet tasks (a Franka Panda and the objects it
+moves, exact depth/normals and exact flow from the links' motion, `pybullet_clip`) or the procedural
+source (a table and spheres, one moving; its exact flow follows from the sphere's path,
+`procedural_clip`). corrupt() makes depth and normals wrong
 the way generated videos are: per-frame scale/shift flicker, blur, noise.
 """
 
@@ -20,6 +22,7 @@ from dataengine.sources import make_source
 class SyntheticClip:
     rgb: np.ndarray; depth: np.ndarray; normal: np.ndarray; K: np.ndarray  # noqa: E702
     T_world_cam: np.ndarray; flow: np.ndarray; segmentation: np.ndarray  # noqa: E702
+    moving: np.ndarray      # [T,H,W] bool: pixels of parts that move (scored apart from the rest)
 
 
 def procedural_clip(frames=8, height=64, width=64, seed=0, camera="front") -> SyntheticClip:
@@ -29,7 +32,36 @@ def procedural_clip(frames=8, height=64, width=64, seed=0, camera="front") -> Sy
     cam = ep.cameras[0]
     flow = _exact_flow(cam.depth, cam.segmentation, cam.K, cam.T_world_cam, ep.ee_pose[:, :3, 3])
     return SyntheticClip(cam.rgb, cam.depth.astype(np.float64), cam.normal.astype(np.float64),
-                         cam.K, cam.T_world_cam, flow, cam.segmentation)
+                         cam.K, cam.T_world_cam, flow, cam.segmentation, cam.segmentation == 2)
+
+
+def pybullet_clip(frames=8, height=64, width=64, seed=0, task="pick_and_place", camera="front",
+                  start: float | None = None, subsample=False) -> SyntheticClip:
+    """`frames` consecutive frames (10 fps) of one PyBullet expert episode with the source's exact
+    flow: from `start` (a fraction of the episode), or by default the window with the most moving
+    pixels (experts pause between motions). subsample=True instead keeps `frames` frames spread
+    evenly over the whole episode (cheaper to render: timing runs)."""
+    params = {"tasks": [task], "cameras": [camera], "height": height, "width": width, "flow": True,
+              "max_frames": frames if subsample else 1000}
+    cam = make_source("pybullet", "synthetic", params).episode(0, seed).cameras[0]
+    n = cam.depth.shape[0]
+    if n < frames:
+        raise ValueError(f"pybullet task {task!r} seed {seed}: {n} frames, fewer than {frames}")
+    speed = np.maximum(np.linalg.norm(cam.flow, axis=-1), np.linalg.norm(cam.flow_backward, axis=-1))
+    if subsample:
+        s = 0
+    elif start is not None:
+        s = min(int(start * n), n - frames)
+    else:
+        busy = np.convolve((speed > 0.5).sum((1, 2)), np.ones(frames), "valid")
+        s = int(np.argmax(busy))
+    window = slice(s, s + frames)
+    flow = cam.flow[window].copy()
+    flow[-1] = 0.0                                       # the clip's last frame has no successor
+    speed = speed[window]
+    return SyntheticClip(cam.rgb[window], cam.depth[window].astype(np.float64),
+                         cam.normal[window].astype(np.float64), cam.K, cam.T_world_cam[window],
+                         flow, cam.segmentation[window], speed > 0.5)
 
 
 def _exact_flow(depth, seg, K, T_wc, path, effector_id=2):
