@@ -41,7 +41,10 @@ VARIANTS = {"integration": dict(use_consistency=False, use_regularisation=False)
 
 
 def evaluate(clip, D) -> dict:
-    ok = clip.depth > 0
+    # Scored where the ground truth is complete (depth and normal): the PyBullet source marks robot
+    # pixels whose normal it could not compute as invalid, and those stay out of every variant.
+    ok = clip.valid
+    D = np.where(ok, D, 0.0)
     T = len(D)
     ar = [M.abs_rel(D[t], clip.depth[t], ok[t]) for t in range(T)]
     still, moving = ok & ~clip.moving, ok & clip.moving
@@ -86,7 +89,7 @@ def ablation(size, frames, clips, preset, corruption="flicker", scene="pybullet"
         rows["raw"].append(evaluate(clip, d))
         for name, kw in VARIANTS.items():
             res = reconstruct_clip(clip.rgb, d, n, clip.K, clip.T_world_cam, flow=clip.flow,
-                                   preset=preset, make_points=False, **kw)
+                                   valid=clip.valid, preset=preset, make_points=False, **kw)
             rows[name].append(evaluate(clip, res.depth))
     return {k: {m: float(np.nanmean([r[m] for r in v])) for m in v[0]} for k, v in rows.items()}
 
@@ -94,7 +97,8 @@ def ablation(size, frames, clips, preset, corruption="flicker", scene="pybullet"
 def timing(size_hw, frames=3, scene="pybullet") -> dict:
     clip = make_clip(scene, 0, frames, *size_hw, subsample=True)
     d, n = corrupt(clip.depth, clip.normal, seed=0)
-    res = reconstruct_clip(clip.rgb, d, n, clip.K, clip.T_world_cam, flow=clip.flow, make_points=False)
+    res = reconstruct_clip(clip.rgb, d, n, clip.K, clip.T_world_cam, flow=clip.flow, valid=clip.valid,
+                           make_points=False)
     return {"seconds_per_frame": float(np.mean(res.seconds_per_frame)),
             "first_frame_s": res.seconds_per_frame[0], "iterations": res.iterations}
 

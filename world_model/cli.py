@@ -4,9 +4,10 @@
                             [--preset rlbench|rt1_bridge|rt1|bridge] [--rrd OUT.rrd]
                             [--near M --far M] [--no-ply] [--workers N] [--device cpu|cuda]
 
-Reads clips with dataengine.open_dataset (rgb, depth, normal and, where stored, flow: otherwise DIS
-flow on the RGB), refines each clip's depth (normal integration + the temporal consistency and
-regularisation terms, docs/reconstruction.md) and writes, per clip, DIR/<key>/depth.npy (float32
+Reads clips with dataengine.open_dataset (rgb, depth, normal and, where stored, backward or forward
+flow, otherwise DIS flow on the RGB, and the trusted-geometry mask `valid`), refines each clip's
+depth (normal integration + the temporal consistency and regularisation terms,
+docs/reconstruction.md) and writes, per clip, DIR/<key>/depth.npy (float32
 [T,H,W] metres, 0 = invalid), DIR/<key>/frame_000000.ply ... (the 4D point cloud, world frame, one
 binary PLY per frame) and DIR/summary.json. Exit status: 0 done, 2 bad usage or bad input.
 """
@@ -52,7 +53,8 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def _clip_arrays(item: dict, key: str):
-    """(rgb [T,H,W,3] uint8, depth [T,H,W], normal [T,H,W,3], K, T_world_cam, flow or None, valid)."""
+    """(rgb [T,H,W,3] uint8, depth [T,H,W], normal [T,H,W,3], K, T_world_cam, flow or None,
+    backward flow or None, valid)."""
     missing = [m for m in ("rgb", "depth", "normal", "K", "T_world_cam") if m not in item]
     if missing:
         raise InputError(f"sample {key}: missing {', '.join(missing)} (reconstruction needs rgb, "
@@ -62,9 +64,14 @@ def _clip_arrays(item: dict, key: str):
     depth = to_np(item["depth"])[:, 0].astype(np.float64)
     normal = to_np(item["normal"]).transpose(0, 2, 3, 1).astype(np.float64)
     flow = to_np(item["flow"]).transpose(0, 2, 3, 1).astype(np.float32) if "flow" in item else None
+    back = (to_np(item["flow_backward"]).transpose(0, 2, 3, 1).astype(np.float32)
+            if "flow_backward" in item else None)
     valid = to_np(item["depth_valid"])[:, 0].astype(bool) if "depth_valid" in item else None
+    if "valid" in item:   # trusted geometry (e.g. PyBullet normals): untrusted pixels stay out
+        trusted = to_np(item["valid"])[:, 0].astype(bool)
+        valid = trusted if valid is None else valid & trusted
     return rgb, depth, normal, to_np(item["K"]).astype(np.float64), \
-        to_np(item["T_world_cam"]).astype(np.float64), flow, valid
+        to_np(item["T_world_cam"]).astype(np.float64), flow, back, valid
 
 
 def _folder(key: str) -> str:
@@ -79,12 +86,12 @@ def _jobs(ds, args, preset, solver):
         key = str(item["key"])
         if wanted is not None and key not in wanted:
             continue
-        rgb, depth, normal, K, T_wc, flow, valid = _clip_arrays(item, key)
+        rgb, depth, normal, K, T_wc, flow, back, valid = _clip_arrays(item, key)
         kind = str(item.get("depth_kind", "metric"))
         if kind != "metric" and (args.near is None or args.far is None):
             raise InputError(f"sample {key}: depth is {kind!r}; give --near and --far (metres)")
         yield {"key": key, "rgb": rgb, "depth": depth, "normal": normal, "K": K, "T_world_cam": T_wc,
-               "flow": flow, "depth_kind": kind, "preset": preset, "near": args.near,
+               "flow": flow, "flow_backward": back, "depth_kind": kind, "preset": preset, "near": args.near,
                "far": args.far, "valid": valid, "solver": solver,
                "fps": float(item.get("fps", 10.0))}
         n += 1
@@ -99,7 +106,8 @@ def _solve(job: dict):
     t0 = time.perf_counter()
     try:
         res = reconstruct_clip(job["rgb"], job["depth"], job["normal"], job["K"], job["T_world_cam"],
-                               flow=job["flow"], depth_kind=job["depth_kind"], preset=job["preset"],
+                               flow=job["flow"], flow_backward=job["flow_backward"],
+                               depth_kind=job["depth_kind"], preset=job["preset"],
                                near=job["near"], far=job["far"], valid=job["valid"], **job["solver"])
     except ValueError as exc:
         raise InputError(f"sample {job['key']}: {exc}") from None
@@ -187,7 +195,8 @@ def cmd_reconstruct(args) -> int:
         raise InputError(f"--preset: {exc}") from None
     try:
         ds = open_dataset(str(src), split=args.split,
-                          modalities=["rgb", "depth", "normal", "flow"], with_meta=True)
+                          modalities=["rgb", "depth", "normal", "flow", "flow_backward", "valid"],
+                          with_meta=True)
     except Exception as exc:  # unreadable manifest, bad split, no shards, ...
         raise InputError(f"{args.source}: cannot open dataset: {exc}") from None
 

@@ -98,3 +98,28 @@ def test_bad_input_exits_2(dataset, tmp_path, capsys, argv, message):
     argv = [a.replace("{ds}", str(dataset)) for a in argv]
     assert main(["reconstruct", *argv, "--out", str(tmp_path / "o")]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_reconstruct_pybullet_dataset_uses_valid_mask_and_stored_flow(tmp_path):
+    # A real PyBullet build with exact flow: pixels the source marks untrusted (robot normals it
+    # could not compute) stay out of the solve, and the stored backward flow drives consistency.
+    pytest.importorskip("pybullet")
+    from dataengine import open_dataset
+    from dataengine.build import build
+    from dataengine.recipe import parse_recipe
+
+    recipe = {"name": "pbflow", "seed": 0, "splits": {"train": 1.0},
+              "sources": [{"name": "panda", "type": "pybullet", "episodes": 1,
+                           "params": {"tasks": ["pick_and_place"], "cameras": ["front"],
+                                      "height": 48, "width": 64, "max_frames": 4, "flow": True}}],
+              "shards": {"max_samples": 4, "episodes_per_task": 1}, "executor": {"workers": 0}}
+    build(parse_recipe(recipe), tmp_path / "ds", progress=False)
+    item = next(iter(open_dataset(tmp_path / "ds")))
+    assert "flow_backward" in item and "valid" in item
+    valid = item["valid"].numpy()[:, 0].astype(bool)
+    assert (~valid).any()                       # the fixture must have untrusted pixels to test
+    assert main(["reconstruct", str(tmp_path / "ds"), "--out", str(tmp_path / "rec"), "--no-ply"]) == 0
+    depth = np.load(tmp_path / "rec" / str(item["key"]) / "depth.npy")
+    gt = item["depth"].numpy()[:, 0]
+    assert np.all(depth[~valid] == 0) and np.all(depth[valid] > 0)
+    assert M.abs_rel(depth[valid], gt[valid]) < 0.05

@@ -100,3 +100,53 @@ def test_pybullet_clip_is_a_busy_window_with_exact_flow():
     uu = np.clip(np.rint(u + clip.flow[t][v, u, 0]).astype(int), 0, 31)
     vv = np.clip(np.rint(v + clip.flow[t][v, u, 1]).astype(int), 0, 31)
     assert np.median(np.abs(clip.depth[t + 1][vv, uu] - clip.depth[t][v, u])) < 0.05
+
+
+def _square_scene(shift=3):
+    """A near square (1 m) moving `shift` px right over a static far wall (3 m), 24x32."""
+    depth = np.full((24, 32), 3.0)
+    depth[8:16, 8:16] = 1.0
+    fwd = np.zeros((24, 32, 2), np.float32)
+    fwd[8:16, 8:16, 0] = shift
+    return depth, fwd
+
+
+def test_splatting_keeps_the_occluder_where_the_fixed_point_loses_it():
+    from world_model.reconstruct.flow import splat_backward_flow
+
+    depth, fwd = _square_scene()
+    back, known = splat_backward_flow(fwd, depth)
+    # the square now covers columns 11..18: all of it came from 3 px to the left
+    assert np.allclose(back[8:16, 11:19, 0], -3) and known[8:16, 11:19].all()
+    # its leading edge (columns 16..18) was wall in the previous frame, whose flow is 0: the
+    # fixed-point inversion settles there on the covered wall
+    assert np.allclose(invert_forward_flow(fwd)[8:16, 16:19], 0)
+    # uncovered wall (columns 8..10) has no counterpart; the static wall elsewhere stays put
+    assert not known[8:16, 8:11].any()
+    assert np.allclose(back[:8], 0) and known[:8].all()
+    with pytest.raises(ValueError, match="does not match"):
+        splat_backward_flow(fwd[:, :-1], depth)
+
+
+def test_consistency_target_drops_contradicted_and_unknown_pixels():
+    from world_model.reconstruct.temporal import _consistency_target
+
+    prev = np.full((10, 10), 2.0)
+    given = np.full((10, 10), 2.1)              # 5 % off: a depth error, kept
+    given[0, :] = 1.0                           # 0.69 in log-depth off: a wrong match, dropped
+    known = np.ones((10, 10), bool)
+    known[:, 0] = False
+    tgt = _consistency_target(prev, np.zeros((10, 10, 2), np.float32), known, given)
+    assert np.allclose(tgt[1:, 1:], 2.0)
+    assert np.all(tgt[0] == 0) and np.all(tgt[:, 0] == 0)
+
+
+def test_stored_backward_flow_is_used_as_it_is():
+    from world_model.reconstruct.flow import backward_flows
+
+    depth, fwd = _square_scene()
+    rgb = np.zeros((2, 24, 32, 3), np.uint8)
+    given_back = np.zeros((2, 24, 32, 2), np.float32)
+    given_back[1, ..., 1] = 0.25
+    back, known = backward_flows(rgb, np.stack([fwd, 0 * fwd]), np.stack([depth, depth]), given_back)
+    assert np.array_equal(back, given_back) and known[1].all() and not known[0].any()

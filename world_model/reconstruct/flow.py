@@ -42,14 +42,52 @@ def invert_forward_flow(forward: np.ndarray, iterations: int = 5) -> np.ndarray:
     return back
 
 
-def backward_flows(rgb: np.ndarray, flow: np.ndarray | None = None) -> np.ndarray:
-    """[T,H,W,2] backward flows (B[0] = 0): inverted from stored forward flow, else DIS on RGB."""
+def splat_backward_flow(forward: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(backward flow B [H,W,2] of the next frame, known [H,W]) from forward flow F and depth [H,W] of
+    this frame, by z-buffered forward splatting.
+
+    Every pixel p with depth lands at round(p + F(p)); where several land on one pixel the nearest
+    wins (a moving occluder hides what it moves over: the fixed-point inversion cannot tell those
+    two surfaces apart and often returns the occluded one's flow), and B there is -F(p). Pixels
+    nothing lands on (uncovered by a moving occluder, or gaps where a surface stretches) get the
+    fixed-point estimate and known = False: they have no trustworthy previous-frame counterpart.
+    """
+    if forward.shape != depth.shape + (2,):
+        raise ValueError(f"flow {forward.shape} does not match depth {depth.shape}")
+    H, W = depth.shape
+    v, u = np.mgrid[0:H, 0:W]
+    tu = np.rint(u + forward[..., 0]).astype(np.int64)
+    tv = np.rint(v + forward[..., 1]).astype(np.int64)
+    src = np.flatnonzero((depth > 0) & (tu >= 0) & (tu < W) & (tv >= 0) & (tv < H))
+    src = src[np.argsort(-depth.ravel()[src], kind="stable")]      # far first: near ones overwrite
+    back = invert_forward_flow(forward).reshape(-1, 2)
+    known = np.zeros(H * W, bool)
+    target = tv.ravel()[src] * W + tu.ravel()[src]
+    back[target] = -forward.reshape(-1, 2)[src]
+    known[target] = True
+    return back.reshape(H, W, 2), known.reshape(H, W)
+
+
+def backward_flows(rgb: np.ndarray, flow: np.ndarray | None = None, depth: np.ndarray | None = None,
+                   flow_backward: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(backward flows [T,H,W,2] with B[0] = 0, known [T,H,W]): stored backward flow as it is, else
+    stored forward flow inverted (z-buffered splatting with depth [T,H,W], fixed-point without),
+    else DIS on the RGB (computed backwards, so it needs no inversion). known marks pixels whose
+    previous-frame counterpart is trustworthy (False on frame 0 and where splatting left a hole)."""
     T = rgb.shape[0]
     out = np.zeros(rgb.shape[:3] + (2,), np.float32)
+    known = np.ones(rgb.shape[:3], bool)
+    known[0] = False
     for i in range(1, T):
-        out[i] = (invert_forward_flow(flow[i - 1]) if flow is not None
-                  else dis_flow(rgb[i], rgb[i - 1]))
-    return out
+        if flow_backward is not None:
+            out[i] = flow_backward[i]
+        elif flow is not None and depth is not None:
+            out[i], known[i] = splat_backward_flow(flow[i - 1], depth[i - 1])
+        elif flow is not None:
+            out[i] = invert_forward_flow(flow[i - 1])
+        else:
+            out[i] = dis_flow(rgb[i], rgb[i - 1])
+    return out, known
 
 
 def warp_depth(prev_depth: np.ndarray, back: np.ndarray, max_log_spread: float = 0.02) -> np.ndarray:

@@ -23,6 +23,7 @@ class SyntheticClip:
     rgb: np.ndarray; depth: np.ndarray; normal: np.ndarray; K: np.ndarray  # noqa: E702
     T_world_cam: np.ndarray; flow: np.ndarray; segmentation: np.ndarray  # noqa: E702
     moving: np.ndarray      # [T,H,W] bool: pixels of parts that move (scored apart from the rest)
+    valid: np.ndarray       # [T,H,W] bool: depth > 0 and the normal is ground truth
 
 
 def procedural_clip(frames=8, height=64, width=64, seed=0, camera="front") -> SyntheticClip:
@@ -32,7 +33,8 @@ def procedural_clip(frames=8, height=64, width=64, seed=0, camera="front") -> Sy
     cam = ep.cameras[0]
     flow = _exact_flow(cam.depth, cam.segmentation, cam.K, cam.T_world_cam, ep.ee_pose[:, :3, 3])
     return SyntheticClip(cam.rgb, cam.depth.astype(np.float64), cam.normal.astype(np.float64),
-                         cam.K, cam.T_world_cam, flow, cam.segmentation, cam.segmentation == 2)
+                         cam.K, cam.T_world_cam, flow, cam.segmentation, cam.segmentation == 2,
+                         cam.depth > 0)
 
 
 def pybullet_clip(frames=8, height=64, width=64, seed=0, task="pick_and_place", camera="front",
@@ -61,7 +63,8 @@ def pybullet_clip(frames=8, height=64, width=64, seed=0, task="pick_and_place", 
     speed = speed[window]
     return SyntheticClip(cam.rgb[window], cam.depth[window].astype(np.float64),
                          cam.normal[window].astype(np.float64), cam.K, cam.T_world_cam[window],
-                         flow, cam.segmentation[window], speed > 0.5)
+                         flow, cam.segmentation[window], speed > 0.5,
+                         cam.valid[window] & (cam.depth[window] > 0))
 
 
 def _exact_flow(depth, seg, K, T_wc, path, effector_id=2):

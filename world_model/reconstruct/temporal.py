@@ -60,6 +60,20 @@ def _frame_terms(w: TemporalWeights, dyn, bg, given, warped, use_consistency, us
     return lam, np.where(lam > 0, acc / np.maximum(lam, 1e-300), 0.0)
 
 
+# A warped previous depth this far (in log-depth) from the frame's own given depth is taken to be a
+# wrong correspondence (an occluder and what it covers), not a depth error: 0.15 is ~16 %, beyond
+# what scale flicker and noise of a depth estimate do, well short of a step to the background.
+MAX_CONSISTENCY_GAP = 0.15
+
+
+def _consistency_target(prev_refined, back, known, given, max_gap=MAX_CONSISTENCY_GAP):
+    """D^{i->(i-1)}, dropped (0) where the flow has no counterpart or it contradicts the given depth."""
+    warped = np.where(known, warp_depth(prev_refined, back), 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gap = np.abs(np.log(warped / given))
+    return np.where((warped > 0) & (given > 0) & (gap <= max_gap), warped, 0.0)
+
+
 def refine_frame(normal, mask, K, given, lam, target, weights: TemporalWeights, **solver):
     """One frame's solve; returns (refined depth [H,W], IRLS iterations)."""
     problem = BiniProblem(normal, mask, K)
@@ -68,7 +82,8 @@ def refine_frame(normal, mask, K, given, lam, target, weights: TemporalWeights, 
     return res.depth, res.iterations
 
 
-def reconstruct_clip(rgb, depth, normal, K, T_world_cam, flow=None, depth_kind="metric",
+def reconstruct_clip(rgb, depth, normal, K, T_world_cam, flow=None, flow_backward=None,
+                     depth_kind="metric",
                      preset="rlbench", near=None, far=None, reference_depth=None,
                      valid=None, use_consistency=True, use_regularisation=True,
                      make_points=True, **solver) -> ClipResult:
@@ -77,12 +92,15 @@ def reconstruct_clip(rgb, depth, normal, K, T_world_cam, flow=None, depth_kind="
     rgb [T,H,W,3] uint8; depth [T,H,W] of depth_kind ("metric", "relative", "disparity": see
     depth_kind.py, near/far or reference_depth make it metric); normal [T,H,W,3] camera frame
     (OpenCV, facing the camera); K [3,3]; T_world_cam [T,4,4]; flow [T,H,W,2] forward flow
-    (t -> t+1) or None for DIS flow on the RGB. preset: "rt1", "bridge", "rlbench" or weights.
+    (t -> t+1), flow_backward [T,H,W,2] backward flow (t -> t-1; used as it is when given), or
+    neither for DIS flow on the RGB. Forward flow is inverted by z-buffered splatting with the
+    given depth; pixels without a previous-frame counterpart get no consistency term.
+    preset: "rt1", "bridge", "rlbench" or weights.
     """
     _check_clip(rgb, depth, normal, K, T_world_cam)
     w = get_preset(preset)
     given_all = to_metric(depth, depth_kind, near, far, reference_depth)
-    back = backward_flows(rgb, flow)
+    back, known = backward_flows(rgb, flow, given_all, flow_backward)
     dyn, bg = motion_masks(back, w.flow_threshold)
     ok_all = (given_all > 0) & (np.linalg.norm(normal, axis=-1) > 0.5)
     if valid is not None:
@@ -90,7 +108,7 @@ def reconstruct_clip(rgb, depth, normal, K, T_world_cam, flow=None, depth_kind="
     out = ClipResult(np.zeros(depth.shape), dynamic=dyn, background=bg)
     for i in range(depth.shape[0]):
         t0 = time.perf_counter()
-        warped = warp_depth(out.depth[i - 1], back[i]) if i > 0 else None
+        warped = _consistency_target(out.depth[i - 1], back[i], known[i], given_all[i]) if i else None
         lam, target = _frame_terms(w, dyn[i], bg[i], np.where(ok_all[i], given_all[i], 1.0), warped,
                                    use_consistency, use_regularisation)
         out.depth[i], its = refine_frame(normal[i], ok_all[i], K, np.where(ok_all[i], given_all[i], 1.0),
