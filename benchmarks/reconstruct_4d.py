@@ -1,7 +1,8 @@
 """4D reconstruction ablation on synthetic clips with ground truth (the paper's loss ablation).
 
     python benchmarks/reconstruct_4d.py [--json PATH] [--scene pybullet|procedural] [--size 64]
-        [--frames 8] [--clips 6] [--preset rlbench] [--corruption flicker|noise] [--no-timing]
+        [--frames 8] [--clips 6] [--preset rlbench] [--corruption flicker|noise|flicker_sharp]
+        [--no-timing]
 
 Scenes: `pybullet` (default): 8 consecutive frames (10 fps) of PyBullet expert episodes, the front
 camera, one task per clip (pick_and_place, push_button, open_drawer, ...), exact flow from the links'
@@ -68,7 +69,8 @@ def evaluate(clip, D) -> dict:
 
 
 CORRUPTIONS = {"flicker": {},  # per-frame scale +-5 %, shift +-2 cm, blur, 1 % noise, 3 deg normals
-               "noise": dict(flicker=0.0, shift=0.0, noise=0.03)}  # no scale flicker, 3 % noise
+               "noise": dict(flicker=0.0, shift=0.0, noise=0.03),  # no scale flicker, 3 % noise
+               "flicker_sharp": dict(blur_px=0.0)}  # flicker without the blur (thin parts intact)
 
 
 TASKS = ["pick_and_place", "push_button", "open_drawer", "stack_blocks", "close_box", "lid_off"]
