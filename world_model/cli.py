@@ -99,6 +99,13 @@ def _jobs(ds, args, preset, solver):
             return
 
 
+def _flow_used(job: dict) -> str:
+    """Which flow the temporal terms used, for summary.json (see temporal.reconstruct_clip)."""
+    if job["flow_backward"] is not None:
+        return "stored_backward"
+    return "stored_forward" if job["flow"] is not None else "dis"
+
+
 def _solve(job: dict):
     """reconstruct_clip on one job; (result, seconds). Top level: runs in worker processes too."""
     from .reconstruct.temporal import reconstruct_clip
@@ -221,7 +228,7 @@ def cmd_reconstruct(args) -> int:
             _write_clip(args, job, res, rec)
             summary[key] = {"frames": int(res.depth.shape[0]), "height": int(res.depth.shape[1]),
                             "width": int(res.depth.shape[2]), "depth_kind": job["depth_kind"],
-                            "flow": "stored" if job["flow"] is not None else "dis",
+                            "flow": _flow_used(job),
                             "seconds": seconds,
                             "points_per_frame": [int(len(p)) for p in res.points]}
             done.append(key)

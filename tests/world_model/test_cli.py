@@ -120,6 +120,8 @@ def test_reconstruct_pybullet_dataset_uses_valid_mask_and_stored_flow(tmp_path):
     assert (~valid).any()                       # the fixture must have untrusted pixels to test
     assert main(["reconstruct", str(tmp_path / "ds"), "--out", str(tmp_path / "rec"), "--no-ply"]) == 0
     depth = np.load(tmp_path / "rec" / str(item["key"]) / "depth.npy")
+    summary = json.loads((tmp_path / "rec" / "summary.json").read_text())
+    assert summary["clips"][str(item["key"])]["flow"] == "stored_backward"
     gt = item["depth"].numpy()[:, 0]
     assert np.all(depth[~valid] == 0) and np.all(depth[valid] > 0)
     assert M.abs_rel(depth[valid], gt[valid]) < 0.05
