@@ -13,6 +13,8 @@ import cv2
 import numpy as np
 
 DEPTH_METRIC_STEP_M = 1e-4   # 0.1 mm quantisation step: error <= 0.05 mm
+FLOW_STEP_PX = 1.0 / 64      # optical-flow quantisation step: error <= 1/128 px
+FLOW_ZERO = 32768            # the 16-bit level of zero flow; levels cover [-512, 512) px
 Q_MAX = 65535                # uint16; q = 0 marks an invalid pixel
 
 # PNG row filters. libpng's default tries all five per row; one fixed filter halves the encoding
@@ -147,6 +149,31 @@ def decode_normal_png(data: bytes, num_frames: int) -> np.ndarray:
     n *= np.float32(2.0 / Q_MAX)
     n -= np.float32(1.0)
     return n
+
+
+def flow_fits_png16(flow: np.ndarray) -> bool:
+    """Whether flow [T,H,W,2] fits the 16-bit levels: finite and within [-512, 512) px."""
+    lo, hi = -FLOW_ZERO * FLOW_STEP_PX, (Q_MAX - FLOW_ZERO) * FLOW_STEP_PX
+    return bool(np.isfinite(flow).all() and flow.min(initial=0.0) >= lo and flow.max(initial=0.0) <= hi)
+
+
+def encode_flow_png(flow: np.ndarray) -> bytes:
+    """Flow [T,H,W,2] in pixels -> 16-bit PNG of q = round(flow / FLOW_STEP_PX) + FLOW_ZERO, planar:
+    frame t's u plane, then its v plane ([2*T*H, W]); zero flow (most of a static scene) is exact."""
+    if flow.ndim != 4 or flow.shape[-1] != 2:
+        raise ValueError(f"flow must be [T,H,W,2], got {flow.shape}")
+    if not flow_fits_png16(flow):
+        raise ValueError("flow is not finite or outside [-512, 512) px: store it as npy")
+    planes = np.ascontiguousarray(np.moveaxis(flow, -1, 1), np.float32)        # [T,2,H,W]
+    q = np.rint(planes / np.float32(FLOW_STEP_PX)) + np.float32(FLOW_ZERO)
+    T, _, H, W = planes.shape
+    return encode_png(q.astype(np.uint16).reshape(2 * T, H, W), png_filter=FILTER_UP)
+
+
+def decode_flow_png(data: bytes, num_frames: int, step: float = FLOW_STEP_PX) -> np.ndarray:
+    q = decode_png(data, 2 * num_frames, 1, np.uint16)                         # [2T,H,W]
+    planes = (q.astype(np.float32) - np.float32(FLOW_ZERO)) * np.float32(step)
+    return np.ascontiguousarray(np.moveaxis(planes.reshape(num_frames, 2, *q.shape[1:]), 1, -1))
 
 
 def encode_h264(rgb: np.ndarray, fps: float, crf: int = 18) -> bytes:

@@ -7,8 +7,8 @@ Members of a sample with key KEY (a tar member is KEY.<member>):
   normal.png    16-bit, camera-frame unit normals
   seg.png       16-bit instance ids, labels in meta
   valid.png     8-bit mask (only when it differs from depth validity)
-  flow.npy      float32 [T,H,W,2] forward flow
-  flow_bwd.npy  float32 [T,H,W,2] backward flow (format 1.1, optional)
+  flow.png|flow.npy     forward flow [T,H,W,2]: 16-bit, 1/64 px steps (1.2) or float32
+  flow_bwd.png|flow_bwd.npy   backward flow (1.1, optional; .png from 1.2)
   flow_valid.png    8-bit forward-backward consistency mask of the forward flow (1.1, optional)
 Readers ignore members they do not know (forward compatible) and refuse a newer major version.
 """
@@ -26,7 +26,7 @@ from . import codecs, stats
 from .episode import CameraClip, Episode
 from .errors import FormatError
 
-FORMAT_VERSION = "1.1"  # 1.1: optional flow_bwd.npy and flow_valid.png members
+FORMAT_VERSION = "1.2"  # 1.1: optional flow_bwd and flow_valid members; 1.2: 16-bit flow PNGs
 FORMAT_MAJOR = 1
 KEY_RE = re.compile(r"^[A-Za-z0-9_\-]+$")
 MODALITIES = ("rgb", "depth", "normal", "segmentation", "valid", "flow", "flow_backward", "flow_valid")
@@ -39,6 +39,7 @@ class Encoding:
     rgb: str = "png"            # "png" | "h264"
     depth: str = "png16"        # "png16" (falls back to "npy" when a clip does not fit) | "npy"
     normal: str = "png16"       # "png16" | "npy"
+    flow: str = "png16"         # "png16" (falls back to "npy" beyond +-512 px) | "npy"
     png_level: int = 1          # zlib level for PNG members
     h264_crf: int = 18
 
@@ -79,9 +80,8 @@ def encode_clip(ep: Episode, cam: CameraClip, split: str, enc: Encoding,
         members["valid.png"] = codecs.encode_png(cam.valid.astype(np.uint8) * 255, enc.png_level)
         meta["members"]["valid"] = "valid.png"
     if cam.flow is not None:
-        members["flow.npy"] = codecs.encode_npy(cam.flow.astype(np.float32))
-        meta["members"]["flow"] = "flow.npy"
         meta["flow"] = {"unit": "px", "direction": "forward t->t+1, last frame zero"}
+        _add_flow_field(members, meta, "flow", "flow", cam.flow, enc)
     _add_flow_extras(members, meta, cam, enc)
     _add_robot(meta, ep)
     meta["provenance"] = {**provenance, "episode_seed": ep.seed,
@@ -134,14 +134,29 @@ def _add_flow_extras(members, meta, cam: CameraClip, enc: Encoding) -> None:
     """Backward flow and the forward-backward consistency mask (added in format 1.1; readers of
     1.0 ignore members they do not know)."""
     if cam.flow_backward is not None:
-        members["flow_bwd.npy"] = codecs.encode_npy(cam.flow_backward.astype(np.float32))
-        meta["members"]["flow_backward"] = "flow_bwd.npy"
         meta.setdefault("flow", {"unit": "px"})["backward"] = "t->t-1, first frame zero"
+        _add_flow_field(members, meta, "flow_backward", "flow_bwd", cam.flow_backward, enc)
     if cam.flow_valid is not None:
         members["flow_valid.png"] = codecs.encode_png(cam.flow_valid.astype(np.uint8) * 255,
                                                       enc.png_level)
         meta["members"]["flow_valid"] = "flow_valid.png"
-        meta.setdefault("flow", {"unit": "px"})["valid"] = "forward flow passes the fwd-bwd check"
+        meta.setdefault("flow", {"unit": "px"})["valid"] = (
+            "forward flow trusted: fwd-bwd check (estimated) or visible at t+1 (exact)")
+
+
+def _add_flow_field(members, meta, modality: str, stem: str, flow: np.ndarray, enc: Encoding) -> None:
+    """One flow member: 16-bit PNG when asked for and the values fit, float32 npy otherwise; the
+    encoding per member and the step go in meta["flow"]."""
+    info = meta["flow"]
+    if enc.flow == "png16" and codecs.flow_fits_png16(flow):
+        members[f"{stem}.png"] = codecs.encode_flow_png(flow)
+        info["step_px"] = codecs.FLOW_STEP_PX
+        encoding = "png16"
+    else:
+        members[f"{stem}.npy"] = codecs.encode_npy(flow.astype(np.float32))
+        encoding = "npy"
+    meta["members"][modality] = f"{stem}.{'png' if encoding == 'png16' else 'npy'}"
+    info.setdefault("encoding", {})[modality] = encoding
 
 
 def _add_robot(meta, ep: Episode) -> None:
@@ -223,10 +238,9 @@ def _decode_member(out, modality, data, name, meta, T) -> None:
         out["segmentation"] = codecs.decode_png(data, T, 1, np.uint16).astype(np.int32)
     elif modality == "valid":
         out["valid"] = codecs.decode_png(data, T, 1, np.uint8) > 0
-    elif modality == "flow":
-        out["flow"] = _checked_npy(data, T, 4, np.float32)
-    elif modality == "flow_backward":
-        out["flow_backward"] = _checked_npy(data, T, 4, np.float32)
+    elif modality in ("flow", "flow_backward"):
+        out[modality] = _checked_npy(data, T, 4, np.float32) if name.endswith(".npy") else \
+            codecs.decode_flow_png(data, T, float(meta["flow"]["step_px"]))
     elif modality == "flow_valid":
         out["flow_valid"] = codecs.decode_png(data, T, 1, np.uint8) > 0
 

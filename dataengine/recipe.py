@@ -62,6 +62,7 @@ class EncodingConfig(_Strict):
     rgb: Literal["png", "h264"] = "png"
     depth: Literal["png16", "npy"] = "png16"
     normal: Literal["png16", "npy"] = "png16"
+    flow: Literal["png16", "npy"] = "png16"     # 16-bit, 1/64 px steps; npy = float32 lossless
     png_level: int = Field(1, ge=0, le=9)
     h264_crf: int = Field(18, ge=0, le=51)
 

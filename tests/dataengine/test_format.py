@@ -90,3 +90,49 @@ def test_png_decoder_rejects_wrong_layout():
     png = codecs.encode_png(np.zeros((3, 5, 4), np.uint8))
     with pytest.raises(ValueError, match="expected 2 stacked frames"):
         codecs.decode_png(png, 2, 1, np.uint8)
+
+
+def _with_flow(episode, scale=1.0):
+    cam = episode.cameras[0]
+    rng = np.random.default_rng(0)
+    T, H, W = cam.depth.shape
+    cam.flow = (rng.normal(0, 3, (T, H, W, 2)) * scale).astype(np.float32)
+    cam.flow[-1] = 0
+    cam.flow_backward = -cam.flow
+    return cam
+
+
+def test_flow_png16_round_trip_and_npy_fallback(episode):
+    cam = _with_flow(episode)
+    cam.flow[0, 0, 0] = (-511.9, 511.9)                  # the ends of the 16-bit range still fit
+    sample = _members(encode_clip(episode, cam, "train", Encoding(), {}))
+    assert "flow.png" in sample and "flow_bwd.png" in sample and "flow.npy" not in sample
+    out = decode_sample(sample, "test")
+    assert out["meta"]["format_version"] == "1.2"
+    assert out["meta"]["flow"]["encoding"] == {"flow": "png16", "flow_backward": "png16"}
+    for name, ref in (("flow", cam.flow), ("flow_backward", cam.flow_backward)):
+        assert out[name].shape == ref.shape and out[name].dtype == np.float32
+        assert np.abs(out[name] - ref).max() <= codecs.FLOW_STEP_PX / 2 + 1e-6
+    assert np.all(out["flow"][-1] == 0)                   # zero flow is exact
+    # Beyond +-512 px (or non-finite) the member falls back to lossless float32, like depth does.
+    cam.flow[1, 2, 3, 0] = 700.0
+    sample = _members(encode_clip(episode, cam, "train", Encoding(), {}))
+    assert "flow.npy" in sample and "flow_bwd.png" in sample
+    out = decode_sample(sample, "test")
+    assert out["meta"]["flow"]["encoding"]["flow"] == "npy"
+    assert np.array_equal(out["flow"], cam.flow)
+    # encoding.flow: npy stores both losslessly
+    sample = _members(encode_clip(episode, _with_flow(episode), "train", Encoding(flow="npy"), {}))
+    assert "flow.npy" in sample and "flow_bwd.npy" in sample
+
+
+def test_flow_png_is_smaller_and_rejects_wrong_layout(episode):
+    cam = _with_flow(episode, scale=0.0)                  # a static scene: all-zero flow
+    png = codecs.encode_flow_png(cam.flow)
+    assert len(png) < len(codecs.encode_npy(cam.flow)) / 20
+    with pytest.raises(ValueError, match="T,H,W,2"):
+        codecs.encode_flow_png(cam.flow[..., :1])
+    with pytest.raises(ValueError, match="outside"):
+        codecs.encode_flow_png(np.full_like(cam.flow, np.nan))
+    with pytest.raises(ValueError, match="stacked frames"):
+        codecs.decode_flow_png(png, 3)                    # 4 frames stored, 3 asked for

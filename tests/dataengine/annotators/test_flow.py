@@ -69,4 +69,4 @@ def test_flow_members_through_build_and_loader(tmp_path):
     key, members = next(iter(iter_tar_samples(str(shard))))
     sample = decode_sample(members, key)
     assert sample["flow_backward"].shape == (4, 32, 48, 2) and sample["flow_valid"].dtype == bool
-    assert sample["meta"]["format_version"] == "1.1"
+    assert sample["meta"]["format_version"] == "1.2"
