@@ -37,15 +37,7 @@ def rigid_flow(depth: np.ndarray, raw_seg: np.ndarray, K: np.ndarray, T_world_ca
     if raw_seg.shape != depth.shape:
         raise ValueError(f"segmentation {raw_seg.shape} does not match depth {depth.shape}")
     X = transform_points(T_world_cam, backproject(depth, K))           # [H,W,3] world points
-    moved = X.copy()
-    present = set(np.unique(raw_seg).tolist())
-    for key, (R_t, p_t) in poses.items():
-        code = link_code(*key)
-        if code not in present:
-            continue
-        R_s, p_s = poses_s[key]
-        m = raw_seg == code
-        moved[m] = (X[m] - p_t) @ R_t @ R_s.T + p_s                    # R_s R_t^T (X - p_t) + p_s
+    moved = _move_links(X.reshape(-1, 3), raw_seg.ravel(), poses, poses_s).reshape(X.shape)
     cam_s = transform_points(np.linalg.inv(T_world_cam_s), moved)
     H, W = depth.shape
     v, u = np.mgrid[0:H, 0:W]
@@ -59,6 +51,26 @@ def rigid_flow(depth: np.ndarray, raw_seg: np.ndarray, K: np.ndarray, T_world_ca
         seen = depth_s[vi.clip(0, H - 1), ui.clip(0, W - 1)]
         visible &= np.abs(seen - z_s) <= VISIBLE_REL * z_s + VISIBLE_ABS
     return flow.astype(np.float32), visible
+
+
+def _move_links(X: np.ndarray, codes: np.ndarray, poses: dict, poses_s: dict) -> np.ndarray:
+    """World points X [N,3] moved with the link each one is on (codes [N]: raw segmentation)."""
+    if not poses:
+        return X.copy()
+    keys = list(poses)
+    key_codes = np.array([link_code(*k) for k in keys], np.int64)
+    order = np.argsort(key_codes)
+    sorted_codes = key_codes[order]
+    # X_s = R_s R_t^T (X - p_t) + p_s = A X + c, one (A, c) per moving link
+    A = np.stack([poses_s[k][0] @ poses[k][0].T for k in keys])
+    c = np.stack([poses_s[k][1] - a @ poses[k][1] for k, a in zip(keys, A)])
+    A, c = A[order], c[order]
+    slot = np.minimum(np.searchsorted(sorted_codes, codes), len(keys) - 1)
+    on_link = np.flatnonzero(sorted_codes[slot] == codes)                 # pixels on moving links
+    out = X.copy()
+    k = slot[on_link]
+    out[on_link] = np.einsum("nij,nj->ni", A[k], X[on_link]) + c[k]
+    return out
 
 
 def clip_flows(depth: np.ndarray, raw_seg: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray,
