@@ -1,6 +1,6 @@
 """4D reconstruction ablation on synthetic clips with ground truth (the paper's loss ablation).
 
-    python benchmarks/reconstruct_4d.py [--json PATH] [--scene pybullet|procedural] [--size 64]
+    python benchmarks/reconstruct_4d.py [--json PATH] [--scene pybullet|procedural] [--size 128]
         [--frames 8] [--clips 6] [--preset rlbench] [--corruption flicker|noise|flicker_sharp]
         [--no-timing]
 
@@ -109,7 +109,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--scene", default="pybullet", choices=["pybullet", "procedural"])
-    ap.add_argument("--size", type=int, default=64)
+    ap.add_argument("--size", type=int, default=128)
     ap.add_argument("--frames", type=int, default=8)
     ap.add_argument("--clips", type=int, default=6)
     ap.add_argument("--preset", default="rlbench")
