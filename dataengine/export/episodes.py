@@ -8,8 +8,9 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from ..errors import FormatError
+from ..errors import FormatError, InputError
 from ..inspect.run import iter_samples
+from ..safe_paths import check_name
 
 
 PER_FRAME_META = ("T_world_cam", "action", "state", "ee_pose")
@@ -64,7 +65,7 @@ def iter_episodes(source, episodes: int | None = None) -> Iterator[StoredEpisode
     """Episodes in stored order. The build writes an episode's cameras next to each other, so
     consecutive samples are grouped; an episode that reappears later is a format error."""
     seen: set[str] = set()
-    stream = iter_samples(source, samples=None)
+    stream = (_checked(source, s) for s in iter_samples(source, samples=None))
     for ep_id, group in groupby(stream, key=lambda s: s["meta"]["episode_id"]):
         if ep_id in seen:
             raise FormatError(f"{source}: episode {ep_id!r} is split across non-adjacent samples")
@@ -72,6 +73,23 @@ def iter_episodes(source, episodes: int | None = None) -> Iterator[StoredEpisode
         ep = StoredEpisode(ep_id, list(group))
         if len({s["meta"]["num_frames"] for s in ep.samples}) != 1:
             raise FormatError(f"{source}: episode {ep_id!r} cameras differ in frame count")
+        if len(set(ep.cameras)) != len(ep.cameras):
+            # Two samples of one camera would write the same video file and feature keys.
+            raise InputError(f"{source}: episode {ep_id!r} has a camera twice: {ep.cameras}")
         yield ep
         if episodes is not None and len(seen) >= episodes:
             return
+
+
+def _checked(source, sample: dict) -> dict:
+    """The sample, if the metadata exporters use as names is usable. Camera names become file
+    names (LeRobot videos) and topics (MCAP), so they must be plain path components; episode ids
+    and instructions are only ever data (table cells, JSON), so they must just be strings."""
+    meta = sample["meta"]
+    key = repr(meta.get("key", "?"))[:80]
+    check_name(meta["camera"], f"{source}: sample {key}: field 'camera'")
+    for field in ("episode_id", "instruction"):
+        if field in meta and not isinstance(meta[field], str):
+            raise InputError(f"{source}: sample {key}: field {field!r}: expected a string, "
+                             f"got {type(meta[field]).__name__}")
+    return sample

@@ -17,6 +17,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ..errors import InputError
+from ..safe_paths import inside
 from . import lerobot_schema as S
 from .episodes import StoredEpisode, iter_episodes
 from .lerobot_stats import RunningStats, video_stats, video_stats_json
@@ -80,7 +81,8 @@ class LeRobotWriter:
         self.features = dict(S.DEFAULT_FEATURES)
         for s in ep.samples:
             cam, (H, W) = s["meta"]["camera"], s["rgb"].shape[1:3]
-            video = VideoStream(self.root / S.video_path(S.image_key(cam)), self.fps, H, W)
+            # Camera names come from the data: checked in iter_episodes, and the path again here.
+            video = VideoStream(inside(self.root, S.video_path(S.image_key(cam))), self.fps, H, W)
             self.videos[S.image_key(cam)] = video
             self.features[S.image_key(cam)] = S.video_feature(H, W, self.fps, CODEC, video.pix_fmt)
             self.stats[S.image_key(cam)] = video_stats()

@@ -10,6 +10,7 @@ map), `/<cam>/calibration` (foxglove.CameraCalibration). `/tf` (foxglove.FrameTr
 from __future__ import annotations
 
 import json
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -56,14 +57,28 @@ class _Writer:
         return self.channels[topic]
 
     def log(self, topic: str, kind, msg, t_ns: int) -> None:
-        self.channel(topic, kind).log(msg, log_time=t_ns)
+        with _io_errors():
+            self.channel(topic, kind).log(msg, log_time=t_ns)
         self.messages += 1
 
     def stamp(self, t_ns: int):
         return self.m.Timestamp(t_ns // 1_000_000_000, t_ns % 1_000_000_000)
 
     def close(self) -> None:
-        self.mcap.close()
+        with _io_errors():
+            self.mcap.close()
+
+
+@contextmanager
+def _io_errors():
+    """foxglove reports a failed write (full disk, ...) as RuntimeError("FoxgloveError: MCAP
+    error: I/O error ..."): made an OSError, so export() reports it like any other write error."""
+    try:
+        yield
+    except RuntimeError as exc:
+        if "I/O error" not in str(exc):
+            raise
+        raise OSError(f"MCAP writer: {exc}") from exc
 
 
 def export_mcap(source, out, episodes: int | None = None) -> str:
