@@ -5,6 +5,10 @@ builds it through exactly the pipeline `dataengine build` uses.
 Defaults (docs/real_videos.md): no resampling or resize; depth from the log where it has depth
 (sensor pass-through, skipped where there is none); normals from that metric depth; DIS optical
 flow; bad input stops the build with exit status 2 unless `--on-error skip`.
+
+`--num-frames`, `--resize` and `--crop` are bounded while the command line is parsed (exit 2,
+before any input is looked at) by the recipe limits in dataengine/limits.py; the recipe it makes
+then goes through the same validation as a recipe file.
 """
 
 from __future__ import annotations
@@ -14,9 +18,9 @@ import re
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from . import safe_yaml
 from .errors import InputError
+from .limits import MAX_FRAMES, MAX_IMAGE_SIDE, bounded_int
 from .sources.inputs import IMAGE_EXTENSIONS, MCAP_EXTENSIONS, VIDEO_EXTENSIONS
 
 NONE = "none"
@@ -141,7 +145,9 @@ def _parse_settings(items: list[str]) -> dict[str, dict[str, Any]]:
         if not m:
             raise InputError(f"--set {item!r}: expected FAMILY.KEY=VALUE with FAMILY one of "
                              f"depth, normals, flow")
-        out.setdefault(m.group(1), {})[m.group(2)] = yaml.safe_load(m.group(3))
+        # the recipe loader's YAML: an alias bomb or a duplicate key in a value is bad input too
+        value = safe_yaml.load(m.group(3), f"--set {m.group(1)}.{m.group(2)}")
+        out.setdefault(m.group(1), {})[m.group(2)] = value
     return out
 
 
@@ -184,10 +190,13 @@ def add_arguments(p) -> None:
     p.add_argument("--instruction-file", help="'sidecar' or a CSV/JSONL index (columns file, "
                    "instruction[, embodiment, episode])")
     p.add_argument("--embodiment", help="robot name, appended to the prompt")
-    p.add_argument("--num-frames", type=int, help="N evenly spaced frames per episode (paper: 49)")
+    p.add_argument("--num-frames", type=bounded_int(1, MAX_FRAMES, "a frame count"),
+                   help=f"N evenly spaced frames per episode (paper: 49; at most {MAX_FRAMES})")
     p.add_argument("--fps", type=float, help="resample to this frame rate instead")
-    p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"))
-    p.add_argument("--crop", type=int, nargs=2, metavar=("H", "W"), help="centre crop after resize")
+    side = bounded_int(8, MAX_IMAGE_SIDE, "an image side in pixels")
+    p.add_argument("--resize", type=side, nargs=2, metavar=("H", "W"),
+                   help=f"exact resize (sides 8 to {MAX_IMAGE_SIDE})")
+    p.add_argument("--crop", type=side, nargs=2, metavar=("H", "W"), help="centre crop after resize")
     p.add_argument("--fov-deg", type=float, help="vertical field of view assumed without camera info")
     p.add_argument("--frames-fps", type=float, help="capture rate of frame folders (default 10)")
     for opt in MCAP_OPTIONS:

@@ -3,12 +3,18 @@
 A bad recipe raises RecipeError naming the file, the key path (e.g. `sources[0].params.frames`) and
 what was expected. Source and annotator parameters are validated by the plug-in's own `Params`
 model, so the whole recipe is checked before the first sample.
+
+Hostile or mistaken input is bounded before validation starts (dataengine/safe_yaml.py,
+dataengine/limits.py): a recipe file is at most 1 MiB and 100,000 values with YAML aliases
+expanded; duplicate keys, nan and inf are errors; episodes, frames, image sides and frame rates
+have upper bounds; an error message echoes at most a short repr of the offending value.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import re
 from pathlib import Path
 from typing import Any, Literal
@@ -18,6 +24,10 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from .errors import InputError, RecipeError
 from .format import Encoding
+from .limits import (MAX_EPISODES, MAX_RECIPE_BYTES, MAX_RECIPE_DEPTH, MAX_RECIPE_NODES, clip,
+                     short_repr, source_param_problems)
+from .safe_yaml import format_loc as _format_loc
+from .safe_yaml import load as _load_yaml
 
 NAME_PATTERN = r"^[a-z0-9][a-z0-9_]*$"
 _SIZE_RE = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*([kmgt]?i?b?)\s*$", re.I)
@@ -32,7 +42,8 @@ class _Strict(BaseModel):
 class SourceConfig(_Strict):
     name: str = Field(pattern=NAME_PATTERN, description="unique name; prefixes episode ids")
     type: str = Field(description="registered source type, e.g. procedural, pybullet, video")
-    episodes: int | None = Field(None, ge=1, description="episodes to build (None: all the source has)")
+    episodes: int | None = Field(None, ge=1, le=MAX_EPISODES,
+                                 description="episodes to build (None: all the source has)")
     params: dict[str, Any] = Field(default_factory=dict)
 
 
@@ -128,32 +139,72 @@ class Recipe(_Strict):
         return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
 
 
-def _format_loc(loc) -> str:
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out or "<top level>"
+MAX_ERRORS_SHOWN = 20   # a list of 10,000 bad items is one mistake, not 10,000 lines
 
 
 def _raise_validation(path: str, exc: ValidationError, prefix: tuple = ()) -> None:
-    lines = []
-    for err in exc.errors():
-        loc = _format_loc(prefix + tuple(p for p in err["loc"] if p != "function-after"))
-        got = err.get("input")
-        got_text = "" if err["type"] == "missing" or isinstance(got, dict) else f" (got {got!r})"
-        lines.append(f"{path}: {loc}: {err['msg']}{got_text}")
+    errors = exc.errors(include_url=False)
+    lines = [_error_line(path, err, prefix) for err in errors[:MAX_ERRORS_SHOWN]]
+    if len(errors) > MAX_ERRORS_SHOWN:
+        lines.append(f"{path}: ... and {len(errors) - MAX_ERRORS_SHOWN} more problems")
     raise RecipeError("\n".join(lines))
+
+
+def _error_line(path: str, err: dict, prefix: tuple) -> str:
+    # The input is echoed through short_repr only: pydantic hands back the object itself, which
+    # may be a huge string or an alias-expanded structure; a validator's message may quote it too.
+    loc = _format_loc(prefix + tuple(p for p in err["loc"] if p != "function-after"))
+    got = err.get("input")
+    got_text = "" if err["type"] == "missing" or isinstance(got, dict) else f" (got {short_repr(got)})"
+    return f"{path}: {loc}: {clip(err['msg'])}{got_text}"
+
+
+def _check_values(data: Any, path: str) -> None:
+    """Bounded walk of parsed data: at most MAX_RECIPE_NODES values (objects shared or cycled by a
+    Python caller count each time they appear, as validation would see them), MAX_RECIPE_DEPTH
+    levels, and no nan/inf anywhere (they pass `gt=0` style bounds and poison hashes and maths)."""
+    count, stack = 0, [(data, ())]
+    while stack:
+        value, loc = stack.pop()
+        count += 1
+        where = f"{path}: {_format_loc(loc)}"
+        if count > MAX_RECIPE_NODES:
+            raise RecipeError(f"{where}: the recipe holds more than {MAX_RECIPE_NODES} values")
+        if len(loc) > MAX_RECIPE_DEPTH:
+            raise RecipeError(f"{where}: nested more than {MAX_RECIPE_DEPTH} levels deep")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise RecipeError(f"{where}: {value} is not a finite number "
+                              f"(nan and inf are not accepted in recipes)")
+        if isinstance(value, dict):
+            stack += [(v, loc + (k,)) for k, v in reversed(list(value.items()))]
+            stack += [(k, loc) for k in value if isinstance(k, float)]   # keys: nan only
+        elif isinstance(value, (list, tuple)):
+            stack += [(v, loc + (i,)) for i, v in reversed(list(enumerate(value)))]
+
+
+def _check_limits(recipe: Recipe, path: str) -> None:
+    """Size and length bounds on every source's validated params (docs in dataengine/limits.py),
+    so a build never starts planning or decoding toward a 100,000-pixel frame."""
+    lines = [f"{path}: sources[{i}].params.{key}: expected {expected}"
+             for i, src in enumerate(recipe.sources)
+             for key, expected in source_param_problems(src.params)]
+    if lines:
+        raise RecipeError("\n".join(lines))
 
 
 def parse_recipe(data: Any, path: str = "<recipe>") -> Recipe:
     """Validate a recipe dict (already parsed YAML), including every plug-in's parameters."""
     if not isinstance(data, dict):
         raise RecipeError(f"{path}: <top level>: expected a mapping, got {type(data).__name__}")
+    _check_values(data, path)
     try:
         recipe = Recipe.model_validate(data)
     except ValidationError as exc:
         _raise_validation(path, exc)
-    return _validate_plugins(recipe, path)
+    recipe = _validate_plugins(recipe, path)
+    _check_values(recipe.model_dump(), path)   # again: "inf" as a string becomes a float inside
+    _check_limits(recipe, path)
+    return recipe
 
 
 def _validate_plugins(recipe: Recipe, path: str) -> Recipe:
@@ -170,7 +221,7 @@ def _resolved(cfg, kind: str, key: str, index: int, path: str):
     try:
         cls = load_class(kind, cfg.type)
     except InputError as exc:
-        raise RecipeError(f"{path}: {key}[{index}].type: {exc}") from exc
+        raise RecipeError(f"{path}: {key}[{index}].type: {clip(str(exc))}") from exc
     try:
         params = cls.Params.model_validate(cfg.params)
     except ValidationError as exc:
@@ -181,14 +232,21 @@ def _resolved(cfg, kind: str, key: str, index: int, path: str):
 def load_recipe(path: str | Path, overrides: dict[str, Any] | None = None) -> Recipe:
     """Read and validate a recipe YAML file; `overrides` are applied as top-level keys first."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise RecipeError(f"{path}: cannot read recipe ({exc.strerror})") from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise RecipeError(f"{path}: not valid YAML: {exc}") from exc
+    data = _load_yaml(_read_bounded(path), str(path), RecipeError)
     if overrides and isinstance(data, dict):
         data = {**data, **overrides}
     return parse_recipe(data, str(path))
+
+
+def _read_bounded(path: Path) -> bytes:
+    """The file's bytes (PyYAML detects UTF-8/16 and names bad bytes); at most MAX_RECIPE_BYTES,
+    read without first loading a file of any size (a recipe pointed at a video, /dev/zero)."""
+    try:
+        with path.open("rb") as f:
+            data = f.read(MAX_RECIPE_BYTES + 1)
+    except OSError as exc:
+        raise RecipeError(f"{path}: cannot read recipe ({exc.strerror})") from exc
+    if len(data) > MAX_RECIPE_BYTES:
+        raise RecipeError(f"{path}: <top level>: expected a recipe of at most {MAX_RECIPE_BYTES} "
+                          f"bytes; this file is larger")
+    return data
