@@ -46,13 +46,8 @@ def format_loc(loc) -> str:
 
 def load(text: str | bytes, where: str, error: type[InputError] = InputError):
     """Parse one YAML document with the checks above; raises `error` naming `where`."""
-    loader = yaml.SafeLoader(text)
     try:
-        node = loader.get_single_node()
-        if node is None:
-            return None
-        _Walk(loader).size(node, ())
-        return loader.construct_document(node)
+        return _load(text)
     except _Problem as exc:
         raise error(f"{where}: {exc}") from None
     except yaml.YAMLError as exc:
@@ -62,6 +57,16 @@ def load(text: str | bytes, where: str, error: type[InputError] = InputError):
                     f"(at most {MAX_RECIPE_DEPTH} levels)") from None
     except ValueError as exc:   # e.g. an integer literal longer than int() accepts
         raise error(f"{where}: not valid YAML: {clip(str(exc))}") from None
+
+
+def _load(text: str | bytes):
+    loader = yaml.SafeLoader(text)   # decodes bytes here already: inside load()'s try
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _Walk(loader).size(node, ())
+        return loader.construct_document(node)
     finally:
         loader.dispose()
 
