@@ -24,6 +24,8 @@ from .manifest import MANIFEST, build_manifest, write_manifest
 from .pipeline import PROGRESS_DIR, SHARD_DIR, TaskResult, load_record
 from .plan import Task, plan_tasks
 from .recipe import Recipe, load_recipe
+from .safe_paths import output_error
+from .shards import temp_name
 from .store import make_store
 from .sources import make_source
 
@@ -124,9 +126,27 @@ def build(recipe: Recipe, out: str | Path | None = None, overwrite: bool = False
     store = make_store(out if out is not None else Path("data") / recipe.name)
     counts = episode_counts(recipe)  # before anything is written: a bad source fails here
     tasks = plan_tasks(recipe, counts)
-    with build_lock(store):
-        prepare_output(recipe, store, overwrite)
-        return _run(recipe, store, tasks, progress)
+    try:
+        with build_lock(store):
+            prepare_output(recipe, store, overwrite)
+            return _run(recipe, store, tasks, progress)
+    except OSError as exc:   # read-only or full output, ...: finished tasks stay valid for a rerun
+        _drop_own_temps(store)
+        raise output_error(exc, f"{store.url}: build stopped",
+                           "; fix that and rerun the same command to resume") from None
+
+
+def _drop_own_temps(store) -> None:
+    """Remove this process's temporary recipe.yaml / manifest.json after a failed write: a
+    leftover temp would make the next run see a non-empty folder without recipe.yaml and refuse
+    it. (Temporaries under shards/ and _progress/ are cleaned by the next run itself.)"""
+    if store.remote:
+        return
+    for name in (RECIPE_FILE, MANIFEST):
+        try:
+            temp_name(store.root / name).unlink(missing_ok=True)
+        except OSError:
+            pass   # still not writable: the original error is what the user needs to see
 
 
 def _run(recipe: Recipe, store, tasks: list[Task], progress: bool) -> BuildSummary:

@@ -40,11 +40,12 @@ def inside(root: Path, rel: str) -> Path:
     return path
 
 
-def output_error(exc: OSError, what: str) -> DataEngineError:
-    """The CLI error for an OSError while writing `what` (an output path), keeping errno's text."""
+def output_error(exc: OSError, what: str, hint: str = "") -> DataEngineError:
+    """The CLI error for an OSError while writing output: `what` (e.g. "OUT: cannot write
+    output"), errno's text and the file, then `hint`."""
     detail = f"{exc.strerror}: {exc.filename}" if exc.strerror and exc.filename else str(exc)
     cls = InputError if _errno(exc) in _USAGE_ERRNOS else DataEngineError
-    return cls(f"{what}: cannot write output ({detail})")
+    return cls(f"{what} ({detail}){hint}")
 
 
 def _errno(exc: OSError) -> int | None:

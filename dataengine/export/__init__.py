@@ -30,13 +30,13 @@ def export(source, to: str, out, episodes: int | None = None,
         _remove_stale_temps(out)
     except OSError as exc:
         _remove_empty(made)
-        raise output_error(exc, str(out)) from None
+        raise output_error(exc, f"{out}: cannot write output") from None
     tmp = _temp_name(out)
     try:
         summary = _write(source, to, tmp, episodes, modalities, fps)
         _publish(tmp, out)
     except OSError as exc:
-        raise output_error(exc, str(out)) from None
+        raise output_error(exc, f"{out}: cannot write output") from None
     finally:
         _remove(tmp)
         if not out.exists():
