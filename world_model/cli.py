@@ -9,7 +9,9 @@ flow, otherwise DIS flow on the RGB, and the trusted-geometry mask `valid`), ref
 depth (normal integration + the temporal consistency and regularisation terms,
 docs/reconstruction.md) and writes, per clip, DIR/<key>/depth.npy (float32
 [T,H,W] metres, 0 = invalid), DIR/<key>/frame_000000.ply ... (the 4D point cloud, world frame, one
-binary PLY per frame) and DIR/summary.json. Exit status: 0 done, 2 bad usage or bad input.
+binary PLY per frame) and DIR/summary.json (last: it exists only once the run completed). A run
+first removes an earlier run's summary.json and clip folders from DIR. Exit status: 0 done, 2 bad
+usage or bad input.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -160,6 +164,37 @@ def _write_clip(args, job, res, rec) -> None:
         log_rerun(res.points, res.colors, entity=f"{job['key']}/world/points", fps=job["fps"], rec=rec)
 
 
+SUMMARY = "summary.json"
+# What _write_clip leaves in a clip folder, temporaries (".<name>.<pid>.tmp") included.
+CLIP_FILE = re.compile(r"depth\.npy|frame_\d{6}\.ply|\..+\.\d+\.tmp")
+
+
+def _clear_previous_run(out: Path) -> None:
+    """A run owns its --out folder. The earlier run's summary.json goes first, so that from here
+    until this run writes its own (last), the folder cannot look complete; then the earlier
+    clips, so that the files on disk end up matching this run's summary only."""
+    from dataengine.shards import fsync_dir
+
+    try:
+        for path in [out / SUMMARY, *out.glob(f".{SUMMARY}.*.tmp")]:
+            path.unlink(missing_ok=True)
+        fsync_dir(out)   # the removal is durable before any new clip is
+        for folder in sorted(out.iterdir()):
+            if _is_clip_folder(folder):
+                shutil.rmtree(folder)
+    except OSError as exc:
+        raise InputError(f"{out}: cannot remove the earlier run's outputs ({exc})") from None
+
+
+def _is_clip_folder(folder: Path) -> bool:
+    """Only folders holding nothing but clip files count: a user's own folder is never removed."""
+    if not folder.is_dir() or folder.is_symlink():
+        return False
+    files = list(folder.iterdir())
+    return bool(files) and all(f.is_file() and not f.is_symlink() and CLIP_FILE.fullmatch(f.name)
+                               for f in files)
+
+
 def _torch_solver(device: str) -> dict:
     """Solver options for --device, checked before any clip is read."""
     try:
@@ -218,6 +253,7 @@ def cmd_reconstruct(args) -> int:
         args.rrd.parent.mkdir(parents=True, exist_ok=True)
         rec.set_sinks(rr.FileSink(str(args.rrd)))
     args.out.mkdir(parents=True, exist_ok=True)
+    _clear_previous_run(args.out)
     wanted = set(args.keys) if args.keys else None
     done, summary = [], {}
     bar = tqdm(total=_expected_clips(ds, args), unit="clip", desc="reconstruct", file=sys.stderr,
@@ -248,7 +284,7 @@ def cmd_reconstruct(args) -> int:
         raise InputError(f"{args.source}: no sample with key(s) {', '.join(sorted(wanted - set(done)))}")
     if not done:
         raise InputError(f"{args.source}: no samples to reconstruct")
-    atomic_write_bytes(args.out / "summary.json",
+    atomic_write_bytes(args.out / SUMMARY,   # last: its presence means this run completed
                        json.dumps({"preset": args.preset, "clips": summary}, indent=2).encode())
     if args.rrd:
         print(f"saved {args.rrd}")
