@@ -38,9 +38,10 @@ def _verify(args) -> int:
 
 
 def _info(args) -> int:
-    from .manifest import read_manifest
+    from .manifest import MANIFEST, check_summary, read_manifest
 
     store, m = read_manifest(args.dataset)
+    check_summary(m, store.join(MANIFEST))
     if args.json:
         print(json.dumps({k: v for k, v in m.items() if k != "shards"}, indent=1))
         return 0
@@ -53,8 +54,9 @@ def _info(args) -> int:
     print("  modalities: " + ", ".join(f"{k} {v}" for k, v in m["modalities"].items()))
     for kind, d in m["depth"].items():
         q = d.get("quantiles", {})
-        print(f"  depth ({kind}): {d['count']} valid px, min {d['min']:.4g}, median "
-              f"{q.get('0.5', float('nan')):.4g}, max {d['max']:.4g}")
+        num = lambda v: "n/a" if v is None else f"{v:.4g}"  # noqa: E731  (None: no valid pixel)
+        print(f"  depth ({kind}): {d['count']} valid px, min {num(d['min'])}, median "
+              f"{num(q.get('0.5'))}, max {num(d['max'])}")
     return 0
 
 

@@ -8,6 +8,7 @@ shard and sample names.
 from __future__ import annotations
 
 import io
+import struct
 
 import cv2
 import numpy as np
@@ -47,8 +48,36 @@ def encode_png(frames: np.ndarray, level: int = 1, png_filter: int | None = FILT
     return buf.tobytes()
 
 
-def decode_png(data: bytes, num_frames: int, channels: int, dtype) -> np.ndarray:
-    """Tall PNG -> [T,H,W] (channels 1) or [T,H,W,C]; checks dtype, channels and divisibility."""
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_PNG_CHANNELS = {0: 1, 2: 3, 3: 3, 4: 2, 6: 4}   # colour type -> channels as OpenCV decodes them
+
+
+def png_header(data: bytes) -> tuple[int, int, int, int]:
+    """(rows, cols, channels, bytes per channel) from a PNG's IHDR chunk, without decoding."""
+    if len(data) < 33 or data[:8] != _PNG_SIGNATURE or data[12:16] != b"IHDR":
+        raise ValueError("not a PNG (no PNG signature and IHDR chunk)")
+    cols, rows, bit_depth, colour = struct.unpack(">IIBB", data[16:26])
+    if colour not in _PNG_CHANNELS:
+        raise ValueError(f"PNG colour type {colour} is not valid")
+    return rows, cols, _PNG_CHANNELS[colour], 2 if bit_depth == 16 else 1
+
+
+def check_png_header(data: bytes, rows: int, cols: int, channels: int, dtype) -> None:
+    """Refuse a PNG whose header contradicts the expected image before anything is allocated
+    (a few hundred bytes can claim 20000x20000 pixels)."""
+    got = png_header(data)
+    want = (rows, cols, channels, np.dtype(dtype).itemsize)
+    if got != want:
+        raise ValueError(f"PNG header says {got[0]}x{got[1]} pixels, {got[2]} channel(s) of "
+                         f"{8 * got[3]} bits; expected {rows}x{cols}, {channels} of {8 * want[3]} bits")
+
+
+def decode_png(data: bytes, num_frames: int, channels: int, dtype,
+               frame_hw: tuple[int, int] | None = None) -> np.ndarray:
+    """Tall PNG -> [T,H,W] (channels 1) or [T,H,W,C]; checks dtype, channels and divisibility.
+    With `frame_hw` the header must match T*H x W exactly, checked before decoding."""
+    if frame_hw is not None:
+        check_png_header(data, num_frames * frame_hw[0], frame_hw[1], channels, dtype)
     img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise ValueError("not a decodable PNG")
@@ -68,8 +97,30 @@ def encode_npy(arr: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def decode_npy(data: bytes) -> np.ndarray:
-    return np.load(io.BytesIO(data), allow_pickle=False)  # never unpickle: shards may be untrusted
+def npy_header(data: bytes) -> tuple[tuple[int, ...], np.dtype]:
+    """(shape, dtype) from an npy header, without reading the array."""
+    f = io.BytesIO(data)
+    try:
+        version = np.lib.format.read_magic(f)
+        read = np.lib.format.read_array_header_1_0 if version == (1, 0) else \
+            np.lib.format.read_array_header_2_0
+        shape, _, dtype = read(f)
+    except (ValueError, EOFError, SyntaxError, TypeError) as exc:
+        raise ValueError(f"not a valid npy header ({exc})") from None
+    return shape, dtype
+
+
+def decode_npy(data: bytes, shape: tuple[int, ...] | None = None, dtype=None) -> np.ndarray:
+    """npy bytes -> array; never unpickles (shards may be untrusted). With `shape`/`dtype` the
+    header must match, checked before the array is allocated (a header can claim any shape)."""
+    if shape is not None or dtype is not None:
+        got_shape, got_dtype = npy_header(data)
+        if (shape is not None and tuple(got_shape) != tuple(shape)) or \
+                (dtype is not None and got_dtype != np.dtype(dtype)):
+            raise ValueError(f"npy header says {list(got_shape)} {got_dtype}, expected "
+                             f"{list(shape) if shape is not None else 'any shape'} "
+                             f"{np.dtype(dtype) if dtype is not None else ''}".rstrip())
+    return np.load(io.BytesIO(data), allow_pickle=False)
 
 
 def _masked_range(depth: np.ndarray, valid: np.ndarray) -> tuple[float, float]:
@@ -121,9 +172,9 @@ def encode_depth_png(depth: np.ndarray, valid: np.ndarray, offset: float, step: 
     return encode_png(depth_levels(depth, valid, offset, step))
 
 
-def decode_depth_png(data: bytes, num_frames: int, offset: float, step: float):
+def decode_depth_png(data: bytes, num_frames: int, offset: float, step: float, frame_hw=None):
     """-> (depth float32 [T,H,W] with 0 where invalid, valid bool [T,H,W])."""
-    q = decode_png(data, num_frames, 1, np.uint16)
+    q = decode_png(data, num_frames, 1, np.uint16, frame_hw)
     valid = q > 0
     # float32 arithmetic: its rounding (< 1 um below 10 m) is far under the 0.05 mm quantisation.
     depth = q.astype(np.float32)
@@ -144,8 +195,8 @@ def encode_normal_png(normal: np.ndarray) -> bytes:
     return encode_png(q.reshape(normal.shape), png_filter=FILTER_UP, strategy=STRATEGY_RLE)
 
 
-def decode_normal_png(data: bytes, num_frames: int) -> np.ndarray:
-    n = decode_png(data, num_frames, 3, np.uint16).astype(np.float32)
+def decode_normal_png(data: bytes, num_frames: int, frame_hw=None) -> np.ndarray:
+    n = decode_png(data, num_frames, 3, np.uint16, frame_hw).astype(np.float32)
     n *= np.float32(2.0 / Q_MAX)
     n -= np.float32(1.0)
     return n
@@ -170,8 +221,9 @@ def encode_flow_png(flow: np.ndarray) -> bytes:
     return encode_png(q.astype(np.uint16).reshape(2 * T, H, W), png_filter=FILTER_UP)
 
 
-def decode_flow_png(data: bytes, num_frames: int, step: float = FLOW_STEP_PX) -> np.ndarray:
-    q = decode_png(data, 2 * num_frames, 1, np.uint16)                         # [2T,H,W]
+def decode_flow_png(data: bytes, num_frames: int, step: float = FLOW_STEP_PX,
+                    frame_hw=None) -> np.ndarray:
+    q = decode_png(data, 2 * num_frames, 1, np.uint16, frame_hw)               # [2T,H,W]
     planes = (q.astype(np.float32) - np.float32(FLOW_ZERO)) * np.float32(step)
     return np.ascontiguousarray(np.moveaxis(planes.reshape(num_frames, 2, *q.shape[1:]), 1, -1))
 
@@ -195,11 +247,25 @@ def encode_h264(rgb: np.ndarray, fps: float, crf: int = 18) -> bytes:
     return buf.getvalue()
 
 
-def decode_h264(data: bytes, num_frames: int) -> np.ndarray:
+def decode_h264(data: bytes, num_frames: int, frame_hw=None) -> np.ndarray:
+    """H.264 MP4 -> [T,H,W,3] uint8. With `frame_hw` the stream's size must match before any frame
+    is decoded; decoding stops after one frame more than expected (no unbounded frame count)."""
     import av
 
+    frames = []
     with av.open(io.BytesIO(data), mode="r") as container:
-        frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
+        if not container.streams.video:
+            raise ValueError("mp4 has no video stream")
+        ctx = container.streams.video[0].codec_context
+        if frame_hw is not None and (ctx.height, ctx.width) != tuple(frame_hw):
+            raise ValueError(f"video is {ctx.height}x{ctx.width}, expected {frame_hw[0]}x{frame_hw[1]}")
+        for f in container.decode(video=0):
+            if frame_hw is not None and (f.height, f.width) != tuple(frame_hw):
+                raise ValueError(f"video frame {len(frames)} is {f.height}x{f.width}, expected "
+                                 f"{frame_hw[0]}x{frame_hw[1]}")
+            frames.append(f.to_ndarray(format="rgb24"))
+            if len(frames) > num_frames:
+                break
     if len(frames) != num_frames:
         raise ValueError(f"video has {len(frames)} frames, expected {num_frames}")
     return np.stack(frames)

@@ -18,7 +18,10 @@ class RecipeError(InputError):
 
 
 class FormatError(DataEngineError):
-    """A stored sample or shard does not follow the sample format."""
+    """A stored sample or shard does not follow the sample format. Exit status 2 where a command
+    reads it as input (loader, info, export, inspect); `verify` reports it as a problem (exit 1)."""
+
+    exit_code = 2
 
 
 class ShardError(FormatError):

@@ -20,16 +20,23 @@ import re
 from dataclasses import dataclass
 from typing import Any, Iterable
 
+import cv2
 import numpy as np
 
 from . import codecs, stats
 from .episode import CameraClip, Episode
 from .errors import FormatError
+from .meta_check import MetaError, check_meta
+from .safe_json import load_json
 
 FORMAT_VERSION = "1.2"  # 1.1: optional flow_bwd and flow_valid members; 1.2: 16-bit flow PNGs
 FORMAT_MAJOR = 1
 KEY_RE = re.compile(r"^[A-Za-z0-9_\-]+$")
 MODALITIES = ("rgb", "depth", "normal", "segmentation", "valid", "flow", "flow_backward", "flow_valid")
+# Decoded bytes per pixel and frame of each modality (what the readers allocate, extra masks included).
+DECODED_BYTES_PER_PIXEL = {"rgb": 3, "depth": 5, "normal": 12, "segmentation": 4, "valid": 1,
+                           "flow": 8, "flow_backward": 8, "flow_valid": 1}
+MAX_SAMPLE_DECODED_BYTES = 4 << 30   # default per-sample budget of decoded arrays (4 GiB)
 ACTION_CONVENTION = ("[x, y, z, rx, ry, rz, gripper]: target end-effector position (m, world frame) "
                      "and orientation (axis-angle, rad) for the next step; gripper 1 = closed")
 
@@ -174,80 +181,94 @@ def _add_robot(meta, ep: Episode) -> None:
 # Reading
 
 
-def parse_meta(data: bytes, where: str) -> dict[str, Any]:
+def parse_meta(data: bytes, where: str, key: str | None = None) -> dict[str, Any]:
+    """meta.json bytes -> checked dict (bounded nesting, finite numbers, field types and shapes;
+    dataengine.meta_check). `key`: the tar key, which must agree with meta's own."""
     try:
-        meta = json.loads(data)
-    except (ValueError, UnicodeDecodeError) as exc:
-        raise FormatError(f"{where}: meta.json is not valid JSON ({exc})") from exc
-    version = str(meta.get("format_version", ""))
+        meta = load_json(data, "meta.json")
+    except ValueError as exc:
+        raise FormatError(f"{where}: {exc}") from None
+    if not isinstance(meta, dict):
+        raise FormatError(f"{where}: meta.json is a {type(meta).__name__}, expected an object")
+    version = str(meta.get("format_version", ""))[:40]
     try:
         major = int(version.split(".")[0])
     except ValueError:
-        raise FormatError(f"{where}: meta.json has no valid format_version (got {version!r})")
+        raise FormatError(f"{where}: meta.json has no valid format_version (got {version!r})") from None
     if major > FORMAT_MAJOR:
         raise FormatError(f"{where}: sample format {version} is newer than this reader "
                           f"(supports {FORMAT_MAJOR}.x); upgrade tesseract-dataengine")
-    for field in ("episode_id", "camera", "num_frames", "K", "T_world_cam", "members"):
+    for field in ("episode_id", "camera", "num_frames", "height", "width", "K", "T_world_cam", "members"):
         if field not in meta:
             raise FormatError(f"{where}: meta.json lacks required field {field!r}")
+    try:
+        check_meta(meta, key)
+    except MetaError as exc:
+        raise FormatError(f"{where}: meta.json: {exc}") from None
     return meta
 
 
+def decoded_bytes(meta: dict, modalities: Iterable[str]) -> int:
+    """Bytes the decoded arrays of these modalities take, from meta's (checked) sizes."""
+    pixels = meta["num_frames"] * meta["height"] * meta["width"]
+    return pixels * sum(DECODED_BYTES_PER_PIXEL[m] for m in modalities)
+
+
 def decode_sample(members: dict[str, bytes], where: str,
-                  modalities: Iterable[str] | None = None) -> dict[str, Any]:
+                  modalities: Iterable[str] | None = None, key: str | None = None,
+                  max_bytes: int = MAX_SAMPLE_DECODED_BYTES) -> dict[str, Any]:
     """Decode a sample's members into numpy arrays (channel-last) plus its metadata.
 
     Only the asked-for modalities are decoded (all stored ones when None). Raises FormatError naming
-    `where` (shard and key) and the member on anything malformed.
+    `where` (shard and key) and the member on anything malformed. Every array's shape is fixed by
+    the checked metadata and compared with each member's header before decoding; the sample is
+    refused when its arrays would take more than `max_bytes`.
     """
     if "meta.json" not in members:
         raise FormatError(f"{where}: sample has no meta.json")
-    meta = parse_meta(members["meta.json"], where)
-    T = int(meta["num_frames"])
+    meta = parse_meta(members["meta.json"], where, key)
+    T = meta["num_frames"]
     stored = meta["members"]
     wanted = set(stored) if modalities is None else set(modalities)
+    todo = [m for m in MODALITIES if m in wanted and m in stored]
+    need = decoded_bytes(meta, todo)
+    if need > max_bytes:
+        raise FormatError(f"{where}: meta.json claims {T}x{meta['height']}x{meta['width']} frames: "
+                          f"{need / 2**20:.0f} MiB decoded, more than the {max_bytes / 2**20:.0f} MiB "
+                          f"per-sample budget")
     out: dict[str, Any] = {"meta": meta}
-    for modality in MODALITIES:
-        if modality not in wanted or modality not in stored:
-            continue
+    for modality in todo:
         name = stored[modality]
         if name not in members:
             raise FormatError(f"{where}: meta.json names member {name!r} but the sample lacks it")
         try:
             _decode_member(out, modality, members[name], name, meta, T)
-        except (ValueError, KeyError, TypeError) as exc:
+        except (ValueError, KeyError, TypeError, IndexError, OverflowError, cv2.error) as exc:
             raise FormatError(f"{where}: member {name!r}: {exc}") from exc
     return out
 
 
 def _decode_member(out, modality, data, name, meta, T) -> None:
+    hw = (meta["height"], meta["width"])
     if modality == "rgb":
-        out["rgb"] = codecs.decode_h264(data, T) if name.endswith(".mp4") else \
-            codecs.decode_png(data, T, 3, np.uint8)
+        out["rgb"] = codecs.decode_h264(data, T, hw) if name.endswith(".mp4") else \
+            codecs.decode_png(data, T, 3, np.uint8, hw)
     elif modality == "depth":
         info = meta["depth"]
         if name.endswith(".npy"):
-            out["depth"] = _checked_npy(data, T, 3, np.float32)
+            out["depth"] = codecs.decode_npy(data, (T, *hw), np.float32)
         else:
             out["depth"], out["depth_valid"] = codecs.decode_depth_png(
-                data, T, float(info["offset"]), float(info["step"]))
+                data, T, float(info["offset"]), float(info["step"]), hw)
     elif modality == "normal":
-        out["normal"] = _checked_npy(data, T, 4, np.float32) if name.endswith(".npy") else \
-            codecs.decode_normal_png(data, T)
+        out["normal"] = codecs.decode_npy(data, (T, *hw, 3), np.float32) if name.endswith(".npy") \
+            else codecs.decode_normal_png(data, T, hw)
     elif modality == "segmentation":
-        out["segmentation"] = codecs.decode_png(data, T, 1, np.uint16).astype(np.int32)
+        out["segmentation"] = codecs.decode_png(data, T, 1, np.uint16, hw).astype(np.int32)
     elif modality == "valid":
-        out["valid"] = codecs.decode_png(data, T, 1, np.uint8) > 0
+        out["valid"] = codecs.decode_png(data, T, 1, np.uint8, hw) > 0
     elif modality in ("flow", "flow_backward"):
-        out[modality] = _checked_npy(data, T, 4, np.float32) if name.endswith(".npy") else \
-            codecs.decode_flow_png(data, T, float(meta["flow"]["step_px"]))
+        out[modality] = codecs.decode_npy(data, (T, *hw, 2), np.float32) if name.endswith(".npy") \
+            else codecs.decode_flow_png(data, T, float(meta["flow"]["step_px"]), hw)
     elif modality == "flow_valid":
-        out["flow_valid"] = codecs.decode_png(data, T, 1, np.uint8) > 0
-
-
-def _checked_npy(data, T, ndim, dtype):
-    arr = codecs.decode_npy(data)
-    if arr.ndim != ndim or arr.shape[0] != T or arr.dtype != dtype:
-        raise ValueError(f"array is {arr.shape} {arr.dtype}, expected {ndim}-d {np.dtype(dtype)} "
-                         f"with {T} frames")
-    return arr
+        out["flow_valid"] = codecs.decode_png(data, T, 1, np.uint8, hw) > 0

@@ -10,7 +10,9 @@ Stages, in this fixed order, per worker:
   7. shuffle      (buffer, deterministic per (seed, epoch, rank, worker))
   8. to tensors   (channel-first)
 Every stage reports errors through one policy: on_error="raise" (default) raises naming the shard
-and sample; on_error="skip" skips the sample or the rest of the shard, warns and counts it.
+and sample; on_error="skip" skips the sample or the rest of the shard, warns, and records one entry
+per lost sample in `ClipDataset.errors` (shared by DataLoader workers: dataengine/skip_log.py).
+A shard that holds fewer samples than its manifest entry says is an error, not a short epoch.
 """
 
 from __future__ import annotations
@@ -27,12 +29,16 @@ import numpy as np
 import torch
 from torch.utils.data import IterableDataset, get_worker_info
 
+import cv2
+
 from .errors import FormatError, InputError, ShardError
-from .format import MODALITIES, decode_sample
+from .format import MAX_SAMPLE_DECODED_BYTES, MODALITIES, decode_sample
 from .frames import apply_resize_crop, select_frames
 from .manifest import MANIFEST, read_manifest
+from .meta_check import MAX_FRAMES, MAX_SIDE
 from .seeds import derive_seed
 from .shards import iter_tar_samples
+from .skip_log import SkipLog
 
 log = logging.getLogger(__name__)
 DEFAULT_MODALITIES = ("rgb", "depth", "normal")
@@ -124,7 +130,9 @@ class ClipDataset(IterableDataset):
     on_error: str = "raise"
     with_meta: bool = False
     epoch: int = 0
-    errors: list[str] = field(default_factory=list)
+    max_sample_bytes: int = MAX_SAMPLE_DECODED_BYTES
+    error_log: str | None = None     # where skipped samples are recorded (None: a temporary file)
+    _skips: SkipLog | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self):
         super().__init__()
@@ -134,6 +142,19 @@ class ClipDataset(IterableDataset):
             unknown = set(self.modalities) - set(MODALITIES)
             if unknown:
                 raise ValueError(f"unknown modalities {sorted(unknown)}; known: {MODALITIES}")
+        check_options(self)
+        if self.on_error == "skip":
+            self._skips = SkipLog(self.error_log)
+
+    @property
+    def errors(self) -> list[str]:
+        """One message per sample lost under on_error="skip", from this process and every
+        DataLoader worker, all epochs so far (`clear_errors()` starts over)."""
+        return [e["error"] for e in self._skips.entries()] if self._skips else []
+
+    def clear_errors(self) -> None:
+        if self._skips:
+            self._skips.clear()
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = epoch
@@ -176,34 +197,49 @@ class ClipDataset(IterableDataset):
 
     def _read(self, slices, part, parts) -> Iterator[tuple[str, str, dict]]:
         for ref, first, stop in slices:
+            seen = 0   # samples of this shard read so far
             try:
                 for i, (key, members) in enumerate(iter_tar_samples(ref.url)):
+                    seen = i + 1
                     if stop is not None and i >= stop:
                         break
                     if (first >= 0 and i >= first) or (first < 0 and i % parts == part):
                         yield ref.url, key, members
+                if stop is not None and seen < stop:
+                    raise ShardError(f"{ref.url}: shard ends after {seen} samples, the manifest "
+                                     f"lists {ref.samples} (truncated or replaced?)")
             except ShardError as exc:
-                self._error(exc)
+                lost = None if stop is None else max(0, stop - max(first, seen))
+                self._error(exc, lost)
 
     def _decode(self, url: str, key: str, members: dict) -> dict | None:
         where = f"{url}: sample {key!r}"
         try:
-            out = decode_sample(members, where, self.modalities)
-            meta = out["meta"]
-            idx = select_frames(meta, self.num_frames, self.clip_len, self.frame_stride,
-                                self.clip_start, self.keyframes_only,
-                                derive_seed(self.seed, "clip", self.epoch, key), where)
-            out = apply_resize_crop(out, idx, self.resize, self.crop)
-            return to_tensors(out, idx, key, self.with_meta)
+            try:
+                out = decode_sample(members, where, self.modalities, key, self.max_sample_bytes)
+                meta = out["meta"]
+                idx = select_frames(meta, self.num_frames, self.clip_len, self.frame_stride,
+                                    self.clip_start, self.keyframes_only,
+                                    derive_seed(self.seed, "clip", self.epoch, key), where)
+                out = apply_resize_crop(out, idx, self.resize, self.crop)
+                return to_tensors(out, idx, key, self.with_meta)
+            except (ValueError, TypeError, KeyError, IndexError, OverflowError, cv2.error) as exc:
+                # Anything past decoding that the checks did not foresee: still named, still skippable.
+                raise FormatError(f"{where}: {type(exc).__name__}: {exc}") from exc
         except FormatError as exc:
             self._error(exc)
             return None
 
-    def _error(self, exc: FormatError) -> None:
-        """The one error policy of every stage: raise, or skip + warn + count (never silently)."""
+    def _error(self, exc: FormatError, lost: int | None = 1) -> None:
+        """The one error policy of every stage: raise, or skip + warn + record one entry per lost
+        sample (never silently). `lost`: samples lost with this error (None: unknown, the rest of
+        a shard without a manifest count)."""
         if self.on_error == "raise":
             raise exc
-        self.errors.append(str(exc))
+        if lost is None:
+            self._skips.add(f"{exc} (the rest of the shard: count unknown)", self.epoch)
+        for j in range(lost or 0):
+            self._skips.add(str(exc) if lost == 1 else f"{exc} (lost sample {j + 1} of {lost})", self.epoch)
         log.warning("skipped: %s", exc)
         warnings.warn(f"skipped: {exc}", RuntimeWarning, stacklevel=2)
 
@@ -218,6 +254,31 @@ class ClipDataset(IterableDataset):
                 yield buf.pop()
         rng.shuffle(buf)
         yield from buf
+
+
+def check_options(ds: ClipDataset) -> None:
+    """Options checked when the dataset is opened, not at the first sample (ValueError naming it)."""
+    def positive(name, value, hi):
+        if value is not None and (not isinstance(value, (int, np.integer)) or isinstance(value, bool)
+                                  or not 1 <= value <= hi):
+            raise ValueError(f"{name} must be an integer in [1, {hi}], got {value!r}")
+
+    positive("num_frames", ds.num_frames, MAX_FRAMES)
+    positive("clip_len", ds.clip_len, MAX_FRAMES)
+    positive("frame_stride", ds.frame_stride, MAX_FRAMES)
+    positive("shuffle_buffer", ds.shuffle_buffer, 1 << 20)
+    positive("max_sample_bytes", ds.max_sample_bytes, 1 << 50)
+    for name in ("resize", "crop"):
+        size = getattr(ds, name)
+        if size is not None:
+            if not isinstance(size, (tuple, list)) or len(size) != 2:
+                raise ValueError(f"{name} must be (height, width), got {size!r}")
+            for v in size:
+                positive(f"{name} side", v, MAX_SIDE)
+    if ds.clip_start not in ("first", "random"):
+        raise ValueError(f"clip_start must be 'first' or 'random', got {ds.clip_start!r}")
+    if ds.num_frames is not None and ds.clip_len is not None:
+        raise ValueError("num_frames and clip_len are exclusive: pick one frame selection")
 
 
 def to_tensors(out: dict, idx: np.ndarray, key: str, with_meta: bool) -> dict[str, Any]:

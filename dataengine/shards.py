@@ -19,6 +19,8 @@ from typing import IO, Iterator
 from .errors import ShardError
 
 MAX_MEMBER_BYTES = 1 << 30   # a single member larger than this is refused (untrusted input)
+MAX_SAMPLE_BYTES = 2 << 30   # nor a sample whose members add up to more (sizes from tar headers)
+MAX_SAMPLE_MEMBERS = 64      # our samples have at most ~12 members
 TAR_BLOCK = 512
 
 
@@ -194,15 +196,15 @@ def iter_tar_samples(url: str, stream=None) -> Iterator[tuple[str, dict[str, byt
     ShardError naming the shard (and member) on truncation, corruption or unsafe members.
     """
     stream = open_stream(url) if stream is None else stream
-    key, members = None, {}
+    key, members, held = None, {}, 0
     try:
         with tarfile.open(fileobj=stream, mode="r|") as tar:
             for info in tar:
+                if info.issparse():   # a few header bytes can claim gigabytes of zeros
+                    raise ShardError(f"{url}: member {info.name!r} is a GNU sparse file; "
+                                     "shards hold only plain members")
                 if not info.isreg():
                     continue  # directories and links carry no sample data; never follow links
-                if info.size > MAX_MEMBER_BYTES:
-                    raise ShardError(f"{url}: member {info.name!r} is {info.size} bytes, more than "
-                                     f"the {MAX_MEMBER_BYTES}-byte limit")
                 base = info.name.rsplit("/", 1)[-1]
                 k, dot, suffix = base.partition(".")
                 if not dot or not k:
@@ -211,9 +213,9 @@ def iter_tar_samples(url: str, stream=None) -> Iterator[tuple[str, dict[str, byt
                 if k != key:
                     if key is not None:
                         yield key, members
-                    key, members = k, {}
-                if suffix in members:
-                    raise ShardError(f"{url}: sample {k!r} has member {suffix!r} twice")
+                    key, members, held = k, {}, 0
+                _check_member(url, info, k, suffix, members, held)
+                held += info.size
                 members[suffix] = tar.extractfile(info).read()
     except (tarfile.TarError, EOFError, OSError, ValueError) as exc:
         raise ShardError(f"{url}: corrupt or truncated shard after sample {key!r} ({exc})") from exc
@@ -223,3 +225,17 @@ def iter_tar_samples(url: str, stream=None) -> Iterator[tuple[str, dict[str, byt
             close()
     if key is not None:
         yield key, members
+
+
+def _check_member(url: str, info: tarfile.TarInfo, key: str, suffix: str, members: dict,
+                  held: int) -> None:
+    """Bounds from the tar header, before the member's bytes are read into memory."""
+    if info.size > MAX_MEMBER_BYTES:
+        raise ShardError(f"{url}: member {info.name!r} is {info.size} bytes, more than "
+                         f"the {MAX_MEMBER_BYTES}-byte limit")
+    if held + info.size > MAX_SAMPLE_BYTES:
+        raise ShardError(f"{url}: sample {key!r} has more than {MAX_SAMPLE_BYTES} bytes of members")
+    if len(members) >= MAX_SAMPLE_MEMBERS:
+        raise ShardError(f"{url}: sample {key!r} has more than {MAX_SAMPLE_MEMBERS} members")
+    if suffix in members:
+        raise ShardError(f"{url}: sample {key!r} has member {suffix!r} twice")

@@ -86,7 +86,7 @@ def verify_dataset(path: str | Path, progress: bool = False) -> VerifyReport:
                     report.problems.append(f"{where}: duplicate key")
                 seen.add(key)
                 try:
-                    report.problems += check_sample(decode_sample(members, where), where)
+                    report.problems += check_sample(decode_sample(members, where, key=key), where)
                 except FormatError as exc:
                     report.problems.append(str(exc))
         except ShardError as exc:
@@ -94,6 +94,8 @@ def verify_dataset(path: str | Path, progress: bool = False) -> VerifyReport:
         report.samples += len(keys)
         if len(keys) != entry["samples"]:
             report.problems.append(f"{entry['path']}: {len(keys)} samples, manifest lists {entry['samples']}")
+        elif isinstance(entry.get("keys"), list) and entry["keys"] != keys:
+            report.problems.append(f"{entry['path']}: sample keys differ from the manifest's list")
     total = manifest.get("totals", {}).get("samples")
     if total is not None and total != report.samples:
         report.problems.append(f"manifest totals list {total} samples, shards hold {report.samples}")

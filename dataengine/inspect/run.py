@@ -26,7 +26,7 @@ def iter_samples(source, samples: int | None = DEFAULT_SAMPLES,
         for key, members in iter_tar_samples(ref.url):
             if wanted is not None and key not in wanted:
                 continue
-            yield decode_sample(members, f"{ref.url}: sample {key!r}")
+            yield decode_sample(members, f"{ref.url}: sample {key!r}", key=key)
             found.add(key)
             count += 1
             if (wanted is None and samples is not None and count >= samples) or \

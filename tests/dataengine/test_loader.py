@@ -133,9 +133,10 @@ def test_corrupt_shard_raises_or_skips_and_counts(built_dataset, tmp_path):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         items = list(ds)
-    assert len(ds.errors) == 1 and bad.name in ds.errors[0]
+    lost = manifest["shards"][0]["samples"]          # nothing of the cut shard is complete
+    assert len(ds.errors) == lost and all(bad.name in e for e in ds.errors)
     assert any(bad.name in str(w.message) for w in caught)
-    assert len(items) < 12
+    assert len(items) + len(ds.errors) == 12         # every sample delivered or counted, once
 
 
 def test_split_filter_and_default_collate(built_dataset):
