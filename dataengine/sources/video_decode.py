@@ -3,6 +3,10 @@
 Every failure is an InputError naming the file and, once decoding started, the frame: an empty
 file, a file no demuxer opens, no video stream, a decode error part-way (truncated or corrupt
 data), fewer frames than the container's header lists, or frames whose size changes mid-stream.
+
+Memory is bounded before it is spent: a frame side over MAX_IMAGE_SIDE is refused from the stream
+header, and decoding stops with an error once the frames would take more than MAX_DECODED_BYTES (a
+few kB of H.264 can hold thousands of 4096x4096 frames of one colour).
 """
 
 from __future__ import annotations
@@ -13,6 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..limits import MAX_IMAGE_SIDE
+
+MAX_DECODED_BYTES = 4 << 30    # decoded RGB of one video (4 GiB: 4,660 frames of 640x480)
 
 
 @dataclass
@@ -58,6 +65,7 @@ def _decode_pyav(path: Path, label: str) -> DecodedVideo:
         if not container.streams.video:
             raise InputError(f"{label}: has no video stream")
         stream = container.streams.video[0]
+        _check_side(stream.codec_context.width, stream.codec_context.height, label)
         fps = float(stream.average_rate or stream.guessed_rate or 0) or 30.0
         frames, times = [], []
         try:
@@ -83,6 +91,7 @@ def _decode_opencv(path: Path, label: str) -> DecodedVideo:
     try:
         if not cap.isOpened():
             raise InputError(f"{label}: cannot open as a video (OpenCV)")
+        _check_side(int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)), label)
         fps = float(cap.get(cv2.CAP_PROP_FPS)) or 30.0
         listed = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
         frames, times = [], []
@@ -100,7 +109,17 @@ def _decode_opencv(path: Path, label: str) -> DecodedVideo:
     return DecodedVideo(frames, _relative_times(times), fps, "opencv")
 
 
+def _check_side(width: int, height: int, label: str) -> None:
+    if max(width, height) > MAX_IMAGE_SIDE:
+        raise InputError(f"{label}: frames are {width}x{height}, more than {MAX_IMAGE_SIDE} pixels a side")
+
+
 def _check_size(frames: list, rgb: np.ndarray, label: str) -> None:
+    _check_side(rgb.shape[1], rgb.shape[0], label)
+    if (len(frames) + 1) * rgb.nbytes > MAX_DECODED_BYTES:
+        raise InputError(f"{label}: more than {len(frames)} frames of {rgb.shape[1]}x{rgb.shape[0]} "
+                         f"({MAX_DECODED_BYTES >> 30} GiB decoded, the limit per video); cut the "
+                         f"video into shorter clips")
     if frames and rgb.shape != frames[0].shape:
         raise InputError(f"{label}: frame {len(frames)} is {rgb.shape[1]}x{rgb.shape[0]}, "
                          f"frame 0 is {frames[0].shape[1]}x{frames[0].shape[0]} (mismatched sizes)")
