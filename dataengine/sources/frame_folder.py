@@ -15,7 +15,10 @@ import cv2
 import numpy as np
 from pydantic import Field
 
+from ..codecs import npy_header
 from ..errors import InputError
+from ..image_header import read_image
+from ..limits import MAX_IMAGE_SIDE
 from .inputs import IMAGE_EXTENSIONS, InputItem, expand_folders
 from .instructions import InstructionOptions, lookup_instruction
 from .real_clip import make_camera_clip, make_episode
@@ -89,7 +92,7 @@ def _read_colour_frames(files: list[Path], idx, where: str) -> list[np.ndarray]:
     frames, first = [], None
     for i in idx:
         f = files[i]
-        img = cv2.imread(str(f), cv2.IMREAD_COLOR)
+        img = read_image(f, cv2.IMREAD_COLOR, f"{where}/{f.name}")
         if img is None:
             raise InputError(f"{where}/{f.name}: not a readable image")
         if first is None:
@@ -104,11 +107,16 @@ def _read_colour_frames(files: list[Path], idx, where: str) -> list[np.ndarray]:
 def _read_depth_file(f: Path, where: str) -> np.ndarray:
     if f.suffix.lower() == ".npy":
         try:
+            with open(f, "rb") as fh:
+                shape, _ = npy_header(fh.read(1 << 16))   # the shape, before the array is allocated
+            if len(shape) != 2 or max(shape) > MAX_IMAGE_SIDE:
+                raise InputError(f"{where}: depth array is {list(shape)}, expected [H, W] with "
+                                 f"sides of at most {MAX_IMAGE_SIDE}")
             arr = np.load(f, allow_pickle=False)
         except (OSError, ValueError) as exc:
             raise InputError(f"{where}: not a readable .npy depth file ({exc})") from exc
     else:
-        arr = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
+        arr = read_image(f, cv2.IMREAD_UNCHANGED, where)
         if arr is None:
             raise InputError(f"{where}: not a readable depth image")
     if arr.ndim != 2:

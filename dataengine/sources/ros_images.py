@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
+from ..image_header import decode_image_bytes
 
 COLOUR_ENCODINGS = {"rgb8": (np.uint8, 3), "bgr8": (np.uint8, 3), "rgba8": (np.uint8, 4),
                     "bgra8": (np.uint8, 4), "mono8": (np.uint8, 1), "8uc3": (np.uint8, 3)}
@@ -61,7 +62,7 @@ def colour_from_image(msg, where: str) -> np.ndarray:
 
 
 def colour_from_compressed(msg, where: str) -> np.ndarray:
-    img = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8), cv2.IMREAD_COLOR)
+    img = decode_image_bytes(bytes(msg.data), cv2.IMREAD_COLOR, where)
     if img is None:
         raise InputError(f"{where}: CompressedImage (format {msg.format!r}) does not decode")
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
@@ -81,7 +82,7 @@ def depth_from_compressed(msg, where: str, scale_16u: float) -> np.ndarray:
     if not is_compressed_depth(str(msg.format)) or len(data) <= 12:
         raise InputError(f"{where}: CompressedImage format {msg.format!r} is not compressedDepth")
     _, quant_a, quant_b = struct.unpack("<iff", data[:12])
-    img = cv2.imdecode(np.frombuffer(data[12:], np.uint8), cv2.IMREAD_UNCHANGED)
+    img = decode_image_bytes(data[12:], cv2.IMREAD_UNCHANGED, where)
     if img is None or img.ndim != 2 or img.dtype != np.uint16:
         raise InputError(f"{where}: compressedDepth payload is not a 16-bit single-channel PNG")
     if str(msg.format).lower().startswith("32fc1"):
