@@ -21,23 +21,14 @@ image coordinate, so a data weight lambda means the same thing at any image reso
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.special import expit
 
 from .amg import GridMultigrid, pcg
+from .bini_result import BiniResult
 from .grid import PixelGraph, build_graph, edge_divergence, laplacian
-
-
-@dataclass
-class BiniResult:
-    depth: np.ndarray           # [H,W] float64, 0 outside the mask (up to scale without a prior)
-    log_depth: np.ndarray       # [N] unknowns in the graph's raster order
-    iterations: int
-    cg_iterations: int
-    energies: list = field(default_factory=list)
-    seconds: float = 0.0
 
 
 @dataclass

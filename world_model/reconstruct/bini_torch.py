@@ -20,6 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .amg import GridMultigrid
+from .bini_result import BiniResult
 
 _AXIS_FIELDS = ("i", "j", "s_i", "s_j", "g_i", "g_j", "plus_only", "minus_only", "back_of_i",
                 "fwd_of_j")
@@ -188,7 +189,6 @@ def solve_bini_torch(problem, k, z0, lam, target, max_iter, tol, cg_rtol, cg_max
     """bini.solve_bini's loop on `device` (arguments as there, already validated)."""
     import torch
 
-    from .bini import BiniResult
 
     t0 = time.perf_counter()
     tp = TorchProblem(problem, device or "cpu")

@@ -147,31 +147,3 @@ def raycast(cid, K, T_world_cam, height, width, threads=1):
     frac, normals, uids = cast(cid, starts, ends, threads)
     z = np.where(uids >= 0, frac * FAR, 0.0)
     return z.reshape(height, width), normals.reshape(height, width, 3), uids.reshape(height, width)
-
-
-def normals_and_valid(cid, K, T_world_cam, depth, raw_seg, threads=1, mode="geometry",
-                      cache=None, previous=None, out=None, link_poses=None):
-    """Camera-frame unit normals facing the camera and the trusted-geometry mask.
-
-    mode: "geometry" (analytic per primitive, z-buffer differences on mesh links: see normals.py),
-    "geometry_raycast" (analytic per primitive, ray casts on mesh links), "raycast" (every pixel
-    ray cast) or "depth" (geometry.depth_to_normals on the linearised depth; every depth pixel valid).
-    previous, out, link_poses: see normals.compute (geometry modes only).
-    """
-    if mode == "depth":
-        return geometry.depth_to_normals(depth, K), depth > 0
-    if mode in ("geometry", "geometry_raycast"):
-        from . import normals
-        return normals.compute(cid, K, T_world_cam, depth, raw_seg, cache, threads,
-                               mesh="raycast" if mode == "geometry_raycast" else "depth",
-                               previous=previous, out=out, link_poses=link_poses)
-    fallback = geometry.depth_to_normals(depth, K)
-    z_ray, n_world, uids = raycast(cid, K, T_world_cam, *depth.shape, threads=threads)
-    seg_uid = np.where(raw_seg >= 0, raw_seg & ((1 << 24) - 1), -1)
-    agree = (depth > 0) & (uids >= 0) & (np.abs(z_ray - depth) < MESH_AGREE_M) & (uids == seg_uid)
-    n_cam = n_world @ T_world_cam[:3, :3]           # R^T n, row-wise
-    pts = geometry.backproject(depth, K)
-    flip = np.sum(n_cam * pts, axis=-1) > 0          # face the camera
-    n_cam[flip] *= -1
-    normal = np.where(agree[..., None], n_cam, fallback).astype(np.float32)
-    return normal, agree

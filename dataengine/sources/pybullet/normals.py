@@ -24,6 +24,7 @@ import numpy as np
 import pybullet as p
 from scipy.spatial.transform import Rotation
 
+from ... import geometry
 from . import cameras as cams
 
 AGREE_M = cams.AGREE_M
@@ -310,3 +311,30 @@ def _ray_normals(cid, K, T, depth, raw_seg, pix, threads):
     norm = np.linalg.norm(nn, axis=1)
     good &= norm > 0
     return nn / np.maximum(norm, 1e-300)[:, None], good
+
+
+def normals_and_valid(cid, K, T_world_cam, depth, raw_seg, threads=1, mode="geometry",
+                      cache=None, previous=None, out=None, link_poses=None):
+    """Camera-frame unit normals facing the camera and the trusted-geometry mask.
+
+    mode: "geometry" (analytic per primitive, z-buffer differences on mesh links: see compute),
+    "geometry_raycast" (analytic per primitive, ray casts on mesh links), "raycast" (every pixel
+    ray cast) or "depth" (geometry.depth_to_normals on the linearised depth; every depth pixel valid).
+    previous, out, link_poses: see compute (geometry modes only).
+    """
+    if mode == "depth":
+        return geometry.depth_to_normals(depth, K), depth > 0
+    if mode in ("geometry", "geometry_raycast"):
+        return compute(cid, K, T_world_cam, depth, raw_seg, cache, threads,
+                               mesh="raycast" if mode == "geometry_raycast" else "depth",
+                               previous=previous, out=out, link_poses=link_poses)
+    fallback = geometry.depth_to_normals(depth, K)
+    z_ray, n_world, uids = cams.raycast(cid, K, T_world_cam, *depth.shape, threads=threads)
+    seg_uid = np.where(raw_seg >= 0, raw_seg & ((1 << 24) - 1), -1)
+    agree = (depth > 0) & (uids >= 0) & (np.abs(z_ray - depth) < cams.MESH_AGREE_M) & (uids == seg_uid)
+    n_cam = n_world @ T_world_cam[:3, :3]           # R^T n, row-wise
+    pts = geometry.backproject(depth, K)
+    flip = np.sum(n_cam * pts, axis=-1) > 0          # face the camera
+    n_cam[flip] *= -1
+    normal = np.where(agree[..., None], n_cam, fallback).astype(np.float32)
+    return normal, agree

@@ -19,7 +19,7 @@ from .controller import Runner, restore
 from .distractors import add_distractors
 from .flow import clip_flows
 from .keyframes import discover
-from .normals import ShapeCache, link_pose
+from .normals import ShapeCache, link_pose, normals_and_valid
 from .randomization import Randomization, sample_appearance
 from .robot import STATE_NAMES, Panda
 from .scene import Scene, build_environment
@@ -200,12 +200,12 @@ class PyBulletSource:
                     previous = (depth[t - 1], last[0], normal[t - 1], valid[t - 1])
                     shapes.set_unmoved(static + [u for u in moving
                                                  if f.bodies[u] == frames[t - 1].bodies[u]])
-                cams.normals_and_valid(cid, spec.K, poses[t], depth[t], raw, p.ray_threads,
-                                       p.normals, shapes, previous, out=(normal[t], valid[t]),
-                                       link_poses=link_poses)
+                normals_and_valid(cid, spec.K, poses[t], depth[t], raw, p.ray_threads,
+                                  p.normals, shapes, previous, out=(normal[t], valid[t]),
+                                  link_poses=link_poses)
             elif want_normals:
-                normal[t], valid[t] = cams.normals_and_valid(cid, spec.K, poses[t], depth[t], raw,
-                                                             p.ray_threads, p.normals)
+                normal[t], valid[t] = normals_and_valid(cid, spec.K, poses[t], depth[t], raw,
+                                                        p.ray_threads, p.normals)
             if seg is not None:
                 scene.instance_ids(raw, out=seg[t])
             if raws is not None:

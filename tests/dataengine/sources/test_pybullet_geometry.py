@@ -7,7 +7,7 @@ import pytest
 pytest.importorskip("pybullet")
 
 from dataengine import geometry  # noqa: E402
-from dataengine.sources.pybullet import PyBulletSource, cameras, sim  # noqa: E402
+from dataengine.sources.pybullet import PyBulletSource, cameras, normals, sim  # noqa: E402
 from dataengine.sources.pybullet.controller import restore  # noqa: E402
 
 H, W = 48, 64
@@ -66,7 +66,7 @@ def test_normals_match_ray_normals_on_planes_and_boxes(world):
     scene = world["scene"]
     boxes = {scene.bodies[n] for n in ("table", "cube", "floor", "wall_0", "wall_1", "wall_2", "wall_3")}
     for spec, T, depth, raw in _views(world):
-        n_geo, valid = cameras.normals_and_valid(world["cid"], spec.K, T, depth, raw, mode="geometry")
+        n_geo, valid = normals.normals_and_valid(world["cid"], spec.K, T, depth, raw, mode="geometry")
         _, n_ray_world, uids = cameras.raycast(world["cid"], spec.K, T, H, W)
         n_ray = n_ray_world @ T[:3, :3]
         on_box = valid & np.isin(raw & 0xFFFFFF, list(boxes)) & (uids >= 0)
@@ -117,8 +117,8 @@ def test_robot_normals_from_the_zbuffer_follow_its_collision_hulls(world):
     collision hulls are a near but not exact reference (the hulls are not the drawn meshes)."""
     robot, errs = world["robot"].uid, []
     for spec, T, depth, raw in _views(world):
-        n_geo, valid = cameras.normals_and_valid(world["cid"], spec.K, T, depth, raw, mode="geometry")
-        n_ray, ok_ray = cameras.normals_and_valid(world["cid"], spec.K, T, depth, raw,
+        n_geo, valid = normals.normals_and_valid(world["cid"], spec.K, T, depth, raw, mode="geometry")
+        n_ray, ok_ray = normals.normals_and_valid(world["cid"], spec.K, T, depth, raw,
                                                   mode="geometry_raycast")
         on_robot = (raw & 0xFFFFFF) == robot
         m = on_robot & valid & ok_ray

@@ -1,0 +1,115 @@
+"""The import graph: no cycle between files or between folders (lazy imports inside functions
+count too: a cycle postponed to call time is still a cycle), and `dataengine` never imports
+`world_model`. Read from the source with `ast`, so nothing is executed."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("dataengine", "world_model")
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")}
+
+
+def _resolve(node: ast.ImportFrom, here: str, is_pkg: bool) -> str:
+    if not node.level:
+        return node.module or ""
+    base = here.split(".")
+    base = base if is_pkg else base[:-1]
+    base = base[: len(base) - (node.level - 1)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
+def import_graph() -> dict[str, set[str]]:
+    """module -> project modules it imports (a `from pkg import name` naming a submodule counts
+    as importing that submodule; importing `a.b.c` also imports the packages `a.b` and `a`)."""
+    mods = _modules()
+    graph: dict[str, set[str]] = {m: set() for m in mods}
+    for name, path in mods.items():
+        is_pkg = path.name == "__init__.py"
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            targets = []
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = _resolve(node, name, is_pkg)
+                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in mods else base for a in node.names]
+            for t in targets:
+                while t and t not in mods:
+                    t = t.rpartition(".")[0]
+                if t and t != name and not name.startswith(t + "."):   # a package's own parents: not a cycle
+                    graph[name].add(t)
+    return graph
+
+
+def _folder(module: str) -> str:
+    """The folder a module lives in (its package), e.g. dataengine.sources.pybullet.robot ->
+    dataengine.sources.pybullet; a package's __init__ belongs to the package itself."""
+    path = _modules()[module]
+    return module if path.name == "__init__.py" else module.rpartition(".")[0]
+
+
+def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(n):
+        state[n] = 1
+        stack.append(n)
+        for m in sorted(graph.get(n, ())):
+            if state.get(m) == 1:
+                return stack[stack.index(m):] + [m]
+            if m not in state:
+                found = visit(m)
+                if found:
+                    return found
+        stack.pop()
+        state[n] = 2
+        return None
+
+    for n in sorted(graph):
+        if n not in state:
+            found = visit(n)
+            if found:
+                return found
+    return None
+
+
+def test_no_cycle_between_files():
+    cycle = find_cycle(import_graph())
+    assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+def test_no_cycle_between_folders():
+    # Folder A -> folder B when a module in A imports one in B; a folder and its sub-folders are
+    # separate rooms, but a sub-folder importing its parent's modules and the parent importing the
+    # sub-folder's is the cycle this forbids.
+    graph: dict[str, set[str]] = {}
+    for a, targets in import_graph().items():
+        fa = _folder(a)
+        for b in targets:
+            fb = _folder(b)
+            if fa != fb and not fa.startswith(fb + ".") and not fb.startswith(fa + "."):
+                graph.setdefault(fa, set()).add(fb)
+    cycle = find_cycle(graph)
+    assert cycle is None, "folder cycle: " + " -> ".join(cycle)
+
+
+def test_dataengine_never_imports_world_model():
+    bad = sorted(f"{a} -> {b}" for a, bs in import_graph().items() if a.startswith("dataengine")
+                 for b in bs if b.startswith("world_model"))
+    assert not bad, bad
+
+
+def test_cycle_finder_finds_a_hand_made_cycle():
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b"}, "b": set()}) is None
