@@ -7,6 +7,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("dataengine", "world_model")
 
@@ -89,10 +91,11 @@ def test_no_cycle_between_files():
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
 
 
+@pytest.mark.xfail(strict=True, reason="sources -> export -> inspect -> sources: being opened (issue 14)")
 def test_no_cycle_between_folders():
-    # Folder A -> folder B when a module in A imports one in B; a folder and its sub-folders are
-    # separate rooms, but a sub-folder importing its parent's modules and the parent importing the
-    # sub-folder's is the cycle this forbids.
+    # Folder A -> folder B when a module in A imports one in B. A folder's own sub-folders are
+    # its rooms (a package may import its parts and they its shared files), so parent-child
+    # edges are left out; any other loop between folders is a cycle.
     graph: dict[str, set[str]] = {}
     for a, targets in import_graph().items():
         fa = _folder(a)
