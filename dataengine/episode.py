@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from .modalities import TABLE
+
 DEPTH_KINDS = ("metric", "relative", "disparity")
 
 
@@ -40,12 +42,8 @@ class CameraClip:
     def check(self, where: str) -> None:
         """Raise ValueError naming `where` and the field when shapes or dtypes are inconsistent."""
         T, H, W = self.rgb.shape[:3]
-        expect = {
-            "rgb": ((T, H, W, 3), np.uint8), "K": ((3, 3), None), "T_world_cam": ((T, 4, 4), None),
-            "depth": ((T, H, W), None), "normal": ((T, H, W, 3), None), "flow": ((T, H, W, 2), None),
-            "segmentation": ((T, H, W), None), "valid": ((T, H, W), None),
-            "flow_backward": ((T, H, W, 2), None), "flow_valid": ((T, H, W), None),
-        }
+        expect = {m.name: (m.shape(T, H, W), None) for m in TABLE}
+        expect.update({"rgb": ((T, H, W, 3), np.uint8), "K": ((3, 3), None), "T_world_cam": ((T, 4, 4), None)})
         for name, (shape, dtype) in expect.items():
             arr = getattr(self, name)
             if arr is None:

@@ -21,21 +21,17 @@ from dataclasses import dataclass
 from typing import Any, Iterable
 
 import cv2
-import numpy as np
 
-from . import codecs, stats
 from .episode import CameraClip, Episode
 from .errors import FormatError
 from .meta_check import MetaError, check_meta
+from .modalities import BY_NAME, NAMES, TABLE
 from .safe_json import load_json
 
 FORMAT_VERSION = "1.2"  # 1.1: optional flow_bwd and flow_valid members; 1.2: 16-bit flow PNGs
 FORMAT_MAJOR = 1
 KEY_RE = re.compile(r"^[A-Za-z0-9_\-]+$")
-MODALITIES = ("rgb", "depth", "normal", "segmentation", "valid", "flow", "flow_backward", "flow_valid")
-# Decoded bytes per pixel and frame of each modality (what the readers allocate, extra masks included).
-DECODED_BYTES_PER_PIXEL = {"rgb": 3, "depth": 5, "normal": 12, "segmentation": 4, "valid": 1,
-                           "flow": 8, "flow_backward": 8, "flow_valid": 1}
+MODALITIES = NAMES                    # every modality, in table order (dataengine/modalities.py)
 MAX_SAMPLE_DECODED_BYTES = 4 << 30   # default per-sample budget of decoded arrays (4 GiB)
 ACTION_CONVENTION = ("[x, y, z, rx, ry, rz, gripper]: target end-effector position (m, world frame) "
                      "and orientation (axis-angle, rad) for the next step; gripper 1 = closed")
@@ -73,97 +69,14 @@ def encode_clip(ep: Episode, cam: CameraClip, split: str, enc: Encoding,
         "keyframes": list(ep.keyframes), "members": {}, "extra": ep.extra,
     }
     members: dict[str, bytes] = {}
-    _add_rgb(members, meta, cam, ep.fps, enc)
-    if cam.depth is not None:
-        _add_depth(members, meta, cam, enc, depth_stats)
-    if cam.normal is not None:
-        _add_normal(members, meta, cam, enc)
-    if cam.segmentation is not None:
-        members["seg.png"] = codecs.encode_png(cam.segmentation.astype(np.uint16), enc.png_level,
-                                               strategy=codecs.STRATEGY_RLE)
-        meta["members"]["segmentation"] = "seg.png"
-        meta["segmentation"] = {"labels": {str(k): v for k, v in cam.segmentation_labels.items()}}
-    if cam.valid is not None and (cam.depth is None or not np.array_equal(cam.valid, cam.depth > 0)):
-        members["valid.png"] = codecs.encode_png(cam.valid.astype(np.uint8) * 255, enc.png_level)
-        meta["members"]["valid"] = "valid.png"
-    if cam.flow is not None:
-        meta["flow"] = {"unit": "px", "direction": "forward t->t+1, last frame zero"}
-        _add_flow_field(members, meta, "flow", "flow", cam.flow, enc)
-    _add_flow_extras(members, meta, cam, enc)
+    for modality in TABLE:
+        if getattr(cam, modality.name) is not None:
+            modality.encode(members, meta, cam, enc, depth_stats)
     _add_robot(meta, ep)
     meta["provenance"] = {**provenance, "episode_seed": ep.seed,
                           "estimators": {k: v for k, v in sorted(cam.provenance.items())}}
     members["meta.json"] = json.dumps(meta, sort_keys=True, separators=(",", ":")).encode()
     return {"__key__": key, **members}
-
-
-def _add_rgb(members, meta, cam, fps, enc: Encoding) -> None:
-    if enc.rgb == "h264":
-        members["rgb.mp4"] = codecs.encode_h264(cam.rgb, fps, enc.h264_crf)
-        meta["members"]["rgb"] = "rgb.mp4"
-    else:
-        members["rgb.png"] = codecs.encode_png(cam.rgb, enc.png_level)
-        meta["members"]["rgb"] = "rgb.png"
-
-
-def _add_depth(members, meta, cam: CameraClip, enc: Encoding, stats_out: dict | None) -> None:
-    valid = (cam.valid if cam.valid is not None else cam.depth > 0) & np.isfinite(cam.depth)
-    quant = codecs.depth_quantisation(cam.depth, valid, cam.depth_kind) if enc.depth == "png16" else None
-    info = {"kind": cam.depth_kind, "unit": "m" if cam.depth_kind == "metric" else "1"}
-    if quant is None:
-        members["depth.npy"] = codecs.encode_npy(np.where(valid, cam.depth, 0).astype(np.float32))
-        meta["members"]["depth"] = "depth.npy"
-        info["encoding"] = "npy"
-        if stats_out is not None:
-            stats_out.update(stats.depth_stats(cam.depth, valid, cam.depth_kind))
-    else:
-        levels = codecs.depth_levels(cam.depth, valid, *quant)
-        members["depth.png"] = codecs.encode_png(levels)
-        meta["members"]["depth"] = "depth.png"
-        info.update(encoding="png16", offset=quant[0], step=quant[1])
-        if stats_out is not None:
-            stats_out.update(stats.depth_stats_from_levels(codecs.level_counts(levels), *quant,
-                                                           cam.depth_kind))
-    meta["depth"] = info
-
-
-def _add_normal(members, meta, cam: CameraClip, enc: Encoding) -> None:
-    if enc.normal == "npy":
-        members["normal.npy"] = codecs.encode_npy(cam.normal.astype(np.float32))
-        meta["members"]["normal"] = "normal.npy"
-    else:
-        members["normal.png"] = codecs.encode_normal_png(cam.normal)
-        meta["members"]["normal"] = "normal.png"
-    meta["normal"] = {"frame": "camera_opencv", "facing": "camera", "encoding": enc.normal}
-
-
-def _add_flow_extras(members, meta, cam: CameraClip, enc: Encoding) -> None:
-    """Backward flow and the forward-backward consistency mask (added in format 1.1; readers of
-    1.0 ignore members they do not know)."""
-    if cam.flow_backward is not None:
-        meta.setdefault("flow", {"unit": "px"})["backward"] = "t->t-1, first frame zero"
-        _add_flow_field(members, meta, "flow_backward", "flow_bwd", cam.flow_backward, enc)
-    if cam.flow_valid is not None:
-        members["flow_valid.png"] = codecs.encode_png(cam.flow_valid.astype(np.uint8) * 255,
-                                                      enc.png_level)
-        meta["members"]["flow_valid"] = "flow_valid.png"
-        meta.setdefault("flow", {"unit": "px"})["valid"] = (
-            "forward flow trusted: fwd-bwd check (estimated) or visible at t+1 (exact)")
-
-
-def _add_flow_field(members, meta, modality: str, stem: str, flow: np.ndarray, enc: Encoding) -> None:
-    """One flow member: 16-bit PNG when asked for and the values fit, float32 npy otherwise; the
-    encoding per member and the step go in meta["flow"]."""
-    info = meta["flow"]
-    if enc.flow == "png16" and codecs.flow_fits_png16(flow):
-        members[f"{stem}.png"] = codecs.encode_flow_png(flow)
-        info["step_px"] = codecs.FLOW_STEP_PX
-        encoding = "png16"
-    else:
-        members[f"{stem}.npy"] = codecs.encode_npy(flow.astype(np.float32))
-        encoding = "npy"
-    meta["members"][modality] = f"{stem}.{'png' if encoding == 'png16' else 'npy'}"
-    info.setdefault("encoding", {})[modality] = encoding
 
 
 def _add_robot(meta, ep: Episode) -> None:
@@ -211,7 +124,7 @@ def parse_meta(data: bytes, where: str, key: str | None = None) -> dict[str, Any
 def decoded_bytes(meta: dict, modalities: Iterable[str]) -> int:
     """Bytes the decoded arrays of these modalities take, from meta's (checked) sizes."""
     pixels = meta["num_frames"] * meta["height"] * meta["width"]
-    return pixels * sum(DECODED_BYTES_PER_PIXEL[m] for m in modalities)
+    return pixels * sum(BY_NAME[m].decoded_bytes for m in modalities)
 
 
 def decode_sample(members: dict[str, bytes], where: str,
@@ -231,6 +144,7 @@ def decode_sample(members: dict[str, bytes], where: str,
     stored = meta["members"]
     wanted = set(stored) if modalities is None else set(modalities)
     todo = [m for m in MODALITIES if m in wanted and m in stored]
+    hw = (meta["height"], meta["width"])
     need = decoded_bytes(meta, todo)
     if need > max_bytes:
         raise FormatError(f"{where}: meta.json claims {T}x{meta['height']}x{meta['width']} frames: "
@@ -242,33 +156,7 @@ def decode_sample(members: dict[str, bytes], where: str,
         if name not in members:
             raise FormatError(f"{where}: meta.json names member {name!r} but the sample lacks it")
         try:
-            _decode_member(out, modality, members[name], name, meta, T)
+            out.update(BY_NAME[modality].decode(members[name], name, meta, T, hw))
         except (ValueError, KeyError, TypeError, IndexError, OverflowError, cv2.error) as exc:
             raise FormatError(f"{where}: member {name!r}: {exc}") from exc
     return out
-
-
-def _decode_member(out, modality, data, name, meta, T) -> None:
-    hw = (meta["height"], meta["width"])
-    if modality == "rgb":
-        out["rgb"] = codecs.decode_h264(data, T, hw) if name.endswith(".mp4") else \
-            codecs.decode_png(data, T, 3, np.uint8, hw)
-    elif modality == "depth":
-        info = meta["depth"]
-        if name.endswith(".npy"):
-            out["depth"] = codecs.decode_npy(data, (T, *hw), np.float32)
-        else:
-            out["depth"], out["depth_valid"] = codecs.decode_depth_png(
-                data, T, float(info["offset"]), float(info["step"]), hw)
-    elif modality == "normal":
-        out["normal"] = codecs.decode_npy(data, (T, *hw, 3), np.float32) if name.endswith(".npy") \
-            else codecs.decode_normal_png(data, T, hw)
-    elif modality == "segmentation":
-        out["segmentation"] = codecs.decode_png(data, T, 1, np.uint16, hw).astype(np.int32)
-    elif modality == "valid":
-        out["valid"] = codecs.decode_png(data, T, 1, np.uint8, hw) > 0
-    elif modality in ("flow", "flow_backward"):
-        out[modality] = codecs.decode_npy(data, (T, *hw, 2), np.float32) if name.endswith(".npy") \
-            else codecs.decode_flow_png(data, T, float(meta["flow"]["step_px"]), hw)
-    elif modality == "flow_valid":
-        out["flow_valid"] = codecs.decode_png(data, T, 1, np.uint8, hw) > 0

@@ -7,10 +7,7 @@ import numpy as np
 
 from .errors import FormatError
 from .geometry import crop_intrinsics, scale_intrinsics
-
-
-ARRAYS = ("rgb", "depth", "depth_valid", "normal", "segmentation", "valid", "flow", "flow_backward",
-          "flow_valid")
+from .modalities import ARRAYS
 
 
 def select_frames(meta: dict, num_frames, clip_len, stride, clip_start, keyframes_only, seed,

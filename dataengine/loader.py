@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +34,7 @@ from .errors import FormatError, InputError, ShardError
 from .format import MAX_SAMPLE_DECODED_BYTES, MODALITIES, decode_sample
 from .frames import apply_resize_crop, select_frames
 from .manifest import MANIFEST, read_manifest
+from .modalities import ARRAYS
 from .meta_check import MAX_FRAMES, MAX_SIDE
 from .seeds import derive_seed
 from .shards import iter_tar_samples
@@ -291,14 +291,12 @@ def to_tensors(out: dict, idx: np.ndarray, key: str, with_meta: bool) -> dict[st
         "K": torch.tensor(out["K"], dtype=torch.float32),
         "T_world_cam": torch.tensor(np.asarray(meta["T_world_cam"])[idx], dtype=torch.float32),
     }
-    for name in ("rgb", "normal", "flow", "flow_backward"):   # [T,H,W,C] -> [T,C,H,W]
-        if name in out:
-            item[name] = torch.from_numpy(np.ascontiguousarray(out[name])).permute(0, 3, 1, 2)
     if item["depth_kind"] == "metric":
         out.pop("depth_valid", None)  # metric depth marks invalid pixels with 0: derivable, not shipped
-    for name in ("depth", "depth_valid", "segmentation", "valid", "flow_valid"):   # [T,H,W] -> [T,1,H,W]
+    for name in ARRAYS:           # channel-last arrays -> channel-first tensors
         if name in out:
-            item[name] = torch.from_numpy(np.ascontiguousarray(out[name]))[:, None]
+            arr = torch.from_numpy(np.ascontiguousarray(out[name]))
+            item[name] = arr.permute(0, 3, 1, 2) if arr.ndim == 4 else arr[:, None]
     for name in ("action", "state"):
         if name in meta:
             item[name] = torch.tensor(np.asarray(meta[name], dtype=np.float32)[idx])

@@ -172,8 +172,7 @@ class EncodeSamples(EpisodeStep):
         stats: dict = {}
         sample = encode_clip(ep, cam, split, self.encoding, self.provenance[ep.source], stats)
         depth = (cam.depth_kind, stats) if cam.depth is not None else None
-        modalities = [m for m in ("rgb", "depth", "normal", "flow", "segmentation", "valid")
-                      if getattr(cam, m) is not None]
+        modalities = list(json.loads(sample["meta.json"])["members"])   # what was stored
         return sample, depth, modalities
 
 

@@ -10,6 +10,7 @@ import numpy as np
 
 from .errors import FormatError, ShardError
 from .format import decode_sample
+from .modalities import ARRAYS
 from .manifest import read_manifest
 from .shards import iter_tar_samples, open_stream
 
@@ -40,7 +41,7 @@ def check_sample(dec: dict, where: str) -> list[str]:
     """Format checks beyond decoding: shapes agree with meta, depth valid, normals unit length."""
     meta, problems = dec["meta"], []
     T, H, W = meta["num_frames"], meta.get("height"), meta.get("width")
-    for name in ("rgb", "depth", "normal", "segmentation", "flow"):
+    for name in ARRAYS:
         if name in dec and tuple(dec[name].shape[:3]) != (T, H, W):
             problems.append(f"{where}: {name} has shape {dec[name].shape}, meta says {T}x{H}x{W}")
     if np.asarray(meta["T_world_cam"]).shape != (T, 4, 4):
