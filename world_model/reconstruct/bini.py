@@ -194,9 +194,9 @@ def solve_bini(problem: BiniProblem, k: float = 2.0, z0: np.ndarray | None = Non
     return BiniResult(depth, z, it, cg_total, energies, time.perf_counter() - t0)
 
 
-# The reference implementation's stopping behaviour (benchmarks/README.md): Jacobi-preconditioned CG
-# to rtol 1e-3 of ||b||, warm-started from the previous IRLS iterate, no damping; IRLS stops at a
-# relative energy change of 1e-4 or 100 iterations. Its inexact solves barely move the slowest modes
+# The reference implementation's stopping behaviour (../shared/benchmarks/README.md, beside the
+# clone): Jacobi-preconditioned CG to rtol 1e-3 of ||b||, warm-started from the previous IRLS
+# iterate, no damping; IRLS stops at a relative energy change of 1e-4 or 100 iterations. Its inexact solves barely move the slowest modes
 # (the offsets of parts the bilateral weights cut apart), which keep their values from the first,
 # continuous solve: solve_bini(problem, **REFERENCE_SOLVER) reproduces the reference's figures to
 # ~0.01 mm on 7 of 9 DiLiGenT objects, at Jacobi-CG cost (thousands of CG iterations per object).
