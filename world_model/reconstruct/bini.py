@@ -196,10 +196,11 @@ def solve_bini(problem: BiniProblem, k: float = 2.0, z0: np.ndarray | None = Non
 
 # The reference implementation's stopping behaviour (../shared/benchmarks/README.md, beside the
 # clone): Jacobi-preconditioned CG to rtol 1e-3 of ||b||, warm-started from the previous IRLS
-# iterate, no damping; IRLS stops at a relative energy change of 1e-4 or 100 iterations. Its inexact solves barely move the slowest modes
-# (the offsets of parts the bilateral weights cut apart), which keep their values from the first,
-# continuous solve: solve_bini(problem, **REFERENCE_SOLVER) reproduces the reference's figures to
-# ~0.01 mm on 7 of 9 DiLiGenT objects, at Jacobi-CG cost (thousands of CG iterations per object).
+# iterate, no damping; IRLS stops at a relative energy change of 1e-4 or 100 iterations. Its
+# inexact solves barely move the slowest modes (the offsets of parts the bilateral weights cut
+# apart), which keep their values from the first, continuous solve: solve_bini(problem,
+# **REFERENCE_SOLVER) reproduces the reference's figures to ~0.01 mm on 7 of 9 DiLiGenT objects,
+# at Jacobi-CG cost (thousands of CG iterations per object).
 REFERENCE_SOLVER = dict(preconditioner="jacobi", cg_rtol=1e-3, cg_maxiter=5000, prox=0.0)
 
 
