@@ -3,11 +3,14 @@
 __version__ = "0.1.0"
 
 
-def open_dataset(source, **options):
-    """Stream a built dataset as a torch IterableDataset. See dataengine.loader.open_dataset."""
-    from .loader import open_dataset as _open
+def __getattr__(name):
+    # `open_dataset` is dataengine.loader's own function (its signature and docstring intact),
+    # imported on first use so that `import dataengine` does not import torch.
+    if name == "open_dataset":
+        from .loader import open_dataset
 
-    return _open(source, **options)
+        return open_dataset
+    raise AttributeError(f"module 'dataengine' has no attribute {name!r}")
 
 
 __all__ = ["open_dataset", "__version__"]

@@ -305,18 +305,54 @@ def to_tensors(out: dict, idx: np.ndarray, key: str, with_meta: bool) -> dict[st
     return item
 
 
-def open_dataset(source, *, split=None, modalities: Sequence[str] | None = "stored", **options) -> ClipDataset:
+def open_dataset(
+    source,
+    *,
+    split: str | Sequence[str] | None = None,
+    modalities: Sequence[str] | None | str = "stored",
+    num_frames: int | None = None,
+    clip_len: int | None = None,
+    frame_stride: int = 1,
+    clip_start: str = "first",
+    keyframes_only: bool = False,
+    resize: tuple[int, int] | None = None,
+    crop: tuple[int, int] | None = None,
+    shuffle: bool = False,
+    shuffle_buffer: int = 32,
+    seed: int = 0,
+    rank: int | None = None,
+    world_size: int | None = None,
+    on_error: str = "raise",
+    max_sample_bytes: int = MAX_SAMPLE_DECODED_BYTES,
+    error_log: str | None = None,
+    with_meta: bool = False,
+) -> ClipDataset:
     """Open a dataset folder, manifest, shard path/URL, brace pattern or list of those.
 
-    Defaults follow docs/loader.md: every stored sample exactly once, whole clips, stored resolution,
-    all splits, all stored modalities. Options: split, modalities (list, or None/"stored" for all),
-    num_frames (N evenly spaced), clip_len + frame_stride + clip_start ("first"|"random"),
-    keyframes_only, resize=(H, W), crop=(H, W), shuffle, shuffle_buffer, seed, rank, world_size,
-    on_error ("raise"|"skip"), with_meta.
+    Defaults follow docs/loader.md: every stored sample exactly once, whole clips, stored
+    resolution, all splits, all stored modalities. `modalities`: a list of names, or None /
+    "stored" for all. Frame selection: `num_frames` (N evenly spaced) or `clip_len` +
+    `frame_stride` + `clip_start` ("first" | "random"), or `keyframes_only`. `resize`/`crop`:
+    (H, W). `on_error`: "raise" | "skip" (lost samples in `.errors`). Every option is checked
+    when the dataset is opened (ClipDataset.__post_init__): a bad value is a ValueError naming it,
+    a misspelt one a TypeError.
     """
     if isinstance(modalities, str):
         if modalities != "stored":
             raise ValueError("modalities must be a list of names, None or 'stored'")
         modalities = None
+    elif modalities is not None and (not isinstance(modalities, (list, tuple))
+                                     or not all(isinstance(m, str) for m in modalities)):
+        raise ValueError(f"modalities must be a list of names, None or 'stored', got {modalities!r}")
+    for name, value in (("keyframes_only", keyframes_only), ("shuffle", shuffle), ("with_meta", with_meta)):
+        if not isinstance(value, bool):
+            raise ValueError(f"{name} must be True or False, got {value!r}")
+    options = dict(num_frames=num_frames, clip_len=clip_len, frame_stride=frame_stride,
+                   clip_start=clip_start, keyframes_only=keyframes_only,
+                   resize=tuple(resize) if isinstance(resize, list) else resize,
+                   crop=tuple(crop) if isinstance(crop, list) else crop, shuffle=shuffle,
+                   shuffle_buffer=shuffle_buffer, seed=seed, rank=rank, world_size=world_size,
+                   on_error=on_error, max_sample_bytes=max_sample_bytes, error_log=error_log,
+                   with_meta=with_meta)
     refs = resolve_shards(source, split)
     return ClipDataset(refs, tuple(modalities) if modalities is not None else None, **options)

@@ -245,3 +245,24 @@ def test_bad_loader_options_are_refused_when_opening(built_dataset, options, exp
 def test_frame_selection_errors_name_the_sample(built_dataset):
     with pytest.raises(FormatError, match=r"sample 'proc-\d+_\w+'.*clip_len"):
         list(open_dataset(built_dataset, clip_len=100))
+
+
+def test_misspelt_option_is_a_type_error(built_dataset):
+    with pytest.raises(TypeError, match="num_frame"):
+        open_dataset(built_dataset, num_frame=8)
+
+
+@pytest.mark.parametrize("options", [{"shuffle": "yes"}, {"modalities": "rgb"}, {"modalities": [1]},
+                                     {"modalities": ["colour"]}, {"on_error": "ignore"}])
+def test_wrongly_typed_options_are_named(built_dataset, options):
+    with pytest.raises(ValueError, match=next(iter(options))):
+        open_dataset(built_dataset, **options)
+
+
+def test_package_level_open_dataset_keeps_its_signature():
+    import inspect
+
+    import dataengine
+
+    params = inspect.signature(dataengine.open_dataset).parameters
+    assert "num_frames" in params and "on_error" in params
