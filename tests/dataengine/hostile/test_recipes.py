@@ -32,7 +32,8 @@ def _limit_memory():
 def cli(*args, env: dict | None = None, bounded: bool = False) -> subprocess.CompletedProcess:
     # PYTHONPATH pins the subprocess to the same checkout as this test process
     full_env = {**os.environ, **(env or {})}
-    full_env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(PACKAGE_ROOT), full_env.get("PYTHONPATH")]))
+    paths = [str(PACKAGE_ROOT), full_env.get("PYTHONPATH")]
+    full_env["PYTHONPATH"] = os.pathsep.join(filter(None, paths))
     return subprocess.run([sys.executable, "-m", "dataengine.cli", *map(str, args)],
                           capture_output=True, text=True, env=full_env, timeout=120,
                           preexec_fn=_limit_memory if bounded else None)
@@ -68,10 +69,10 @@ def yaml_text(recipe: dict) -> str:
 
 @pytest.mark.parametrize("where, template", [
     ("name", "{bomb}\nname: *l8\nsources: [{{name: p, type: procedural, episodes: 2}}]\n"),
-    ("params", "{bomb}\nname: t\nsources: [{{name: p, type: procedural, episodes: 2, "
-               "params: {{frames: 4, extra: *l8}}}}]\n"),
-    ("cameras", "{bomb}\nname: t\nsources: [{{name: p, type: procedural, episodes: 2, "
-                "params: {{cameras: *l8}}}}]\n"),
+    ("params", ("{bomb}\nname: t\nsources: [{{name: p, type: procedural, episodes: 2, "
+                "params: {{frames: 4, extra: *l8}}}}]\n")),
+    ("cameras", ("{bomb}\nname: t\nsources: [{{name: p, type: procedural, episodes: 2, "
+                 "params: {{cameras: *l8}}}}]\n")),
 ])
 def test_alias_bomb_is_rejected_in_bounded_memory(tmp_path, where, template):
     path = tmp_path / f"bomb_{where}.yaml"
@@ -108,7 +109,8 @@ def test_aliases_within_the_budget_still_work(tmp_path):
     # The documented choice: aliases are allowed (sharing params), only their expansion is bounded.
     path = tmp_path / "shared.yaml"
     path.write_text("name: shared\nexecutor: {workers: 0}\nsources:\n"
-                    "  - {name: a, type: procedural, episodes: 1, params: &p {frames: 2, height: 16, width: 16}}\n"
+                    "  - {name: a, type: procedural, episodes: 1,\n"
+                    "     params: &p {frames: 2, height: 16, width: 16}}\n"
                     "  - {name: b, type: procedural, episodes: 1, params: *p}\n")
     proc = build(path, tmp_path / "out", bounded=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -127,8 +129,8 @@ def test_error_never_echoes_a_huge_value(tmp_path):
 @pytest.mark.parametrize("text, needles", [
     ("name: t\nseed: 1\nsources: [{name: p, type: procedural}]\nseed: 2\n",
      ["line 4", "seed", "duplicate key 'seed'", "line 2"]),
-    ("name: t\nsources:\n  - name: p\n    type: procedural\n    params:\n      height: 16\n"
-     "      height: 999999\n", ["line 7", "sources[0].params.height", "duplicate key 'height'"]),
+    (("name: t\nsources:\n  - name: p\n    type: procedural\n    params:\n      height: 16\n"
+      "      height: 999999\n"), ["line 7", "sources[0].params.height", "duplicate key 'height'"]),
     ("name: t\nsources:\n  - {name: p, type: procedural, episodes: 2, episodes: 900000}\n",
      ["line 3", "sources[0].episodes", "duplicate key 'episodes'"]),
 ])
