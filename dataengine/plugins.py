@@ -30,7 +30,7 @@ BUILTIN_SOURCES = {
     "lerobot": "dataengine.sources.lerobot:LeRobotSource",
     "video": "dataengine.sources.video:VideoSource",
     "frame_folder": "dataengine.sources.frame_folder:FrameFolderSource",
-    "mcap": "dataengine.sources.mcap_log:McapSource",
+    "mcap": "dataengine.sources.mcap:McapSource",
 }
 BUILTIN_ANNOTATORS = {
     "normals_from_depth": "dataengine.annotators.normals_from_depth:NormalsFromDepth",

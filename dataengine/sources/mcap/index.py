@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
-from .inputs import InputItem
+from ...errors import InputError
+from ..inputs import InputItem
 
 
 @dataclass(frozen=True)

@@ -16,14 +16,14 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, model_validator
 
-from ..errors import InputError
-from .inputs import MCAP_EXTENSIONS, InputItem, expand_files
-from .instructions import InstructionOptions, lookup_instruction
-from .mcap_index import EpisodeRef, index_file, log_errors, open_reader
-from .mcap_read import read_episode
-from .mcap_topics import detect_topics
-from .real_clip import make_camera_clip, make_episode
-from .resample import FrameOptions, select_indices
+from ...errors import InputError
+from ..inputs import MCAP_EXTENSIONS, InputItem, expand_files
+from ..instructions import InstructionOptions, lookup_instruction
+from ..real_clip import make_camera_clip, make_episode
+from ..resample import FrameOptions, select_indices
+from .index import EpisodeRef, index_file, log_errors, open_reader
+from .read import read_episode
+from .topics import detect_topics
 
 
 class McapSource:

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
-from .mcap_index import EpisodeRef
+from ...errors import InputError
+from .index import EpisodeRef
 from .ros_images import colour_frame, depth_frame
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..errors import InputError
+from ...errors import InputError
 from .ros_images import is_compressed_depth, is_depth_encoding
 
 TYPES = ("Image", "CompressedImage", "CameraInfo", "JointState", "String", "Bool", "Empty")

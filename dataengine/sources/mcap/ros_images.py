@@ -14,8 +14,8 @@ import struct
 import cv2
 import numpy as np
 
-from ..errors import InputError
-from ..image_header import decode_image_bytes
+from ...errors import InputError
+from ...image_header import decode_image_bytes
 
 COLOUR_ENCODINGS = {"rgb8": (np.uint8, 3), "bgr8": (np.uint8, 3), "rgba8": (np.uint8, 4),
                     "bgra8": (np.uint8, 4), "mono8": (np.uint8, 1), "8uc3": (np.uint8, 3)}
