@@ -58,11 +58,24 @@ def select_indices(times: np.ndarray, source_fps: float, opts: FrameOptions, whe
         fps = (n - 1) / span if n > 1 and span > 0 else source_fps
     elif opts.fps is not None:
         targets = times[0] + np.arange(0, float(times[-1] - times[0]) + 1e-9, 1.0 / opts.fps)
-        idx = np.abs(times[None, :] - targets[:, None]).argmin(axis=1)
+        idx = nearest_indices(times, targets)
         fps = opts.fps
     if opts.max_frames is not None:
         idx = idx[:opts.max_frames]
     return idx.astype(np.int64), float(fps)
+
+
+def nearest_indices(times: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """For each target, the index of the nearest time (the earliest on ties), as
+    |times[None] - targets[:, None]|.argmin(1) gives, in O((T + N) log T) memory-light steps
+    instead of a T x N matrix (10 minutes of video at fps 1000 would be 10^10 entries)."""
+    order = np.argsort(times, kind="stable")
+    st = np.asarray(times, np.float64)[order]
+    j = np.clip(np.searchsorted(st, targets), 1, len(st) - 1) if len(st) > 1 else np.zeros(len(targets), int)
+    lo = np.maximum(j - 1, 0)
+    pick = np.where(np.abs(targets - st[lo]) <= np.abs(st[j] - targets), lo, j)
+    first = np.searchsorted(st, st[pick])           # the earliest of equal timestamps
+    return order[first]
 
 
 def default_intrinsics(width: int, height: int, opts: FrameOptions) -> tuple[np.ndarray, str]:
