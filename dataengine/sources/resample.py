@@ -73,9 +73,9 @@ def nearest_indices(times: np.ndarray, targets: np.ndarray) -> np.ndarray:
     st = np.asarray(times, np.float64)[order]
     j = np.clip(np.searchsorted(st, targets), 1, len(st) - 1) if len(st) > 1 else np.zeros(len(targets), int)
     lo = np.maximum(j - 1, 0)
-    pick = np.where(np.abs(targets - st[lo]) <= np.abs(st[j] - targets), lo, j)
-    first = np.searchsorted(st, st[pick])           # the earliest of equal timestamps
-    return order[first]
+    a, b = order[np.searchsorted(st, st[lo])], order[np.searchsorted(st, st[j])]   # earliest of equals
+    d_lo, d_hi = np.abs(targets - st[lo]), np.abs(st[j] - targets)
+    return np.where(d_lo < d_hi, a, np.where(d_hi < d_lo, b, np.minimum(a, b)))
 
 
 def default_intrinsics(width: int, height: int, opts: FrameOptions) -> tuple[np.ndarray, str]:
