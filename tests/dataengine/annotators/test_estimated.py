@@ -98,3 +98,20 @@ def test_plugin_result_of_the_wrong_shape_is_named(monkeypatch, counting):
                         lambda self, clip: counting_estimator.DepthResult(np.zeros((3, 4, 4)), "relative"))
     with pytest.raises(ValueError, match="'counting' returned depth of shape \\(3, 4, 4\\)"):
         ann.annotate(ep)
+
+
+def test_normals_from_depth_is_the_normals_route():
+    """The alias and `normals` with `from_depth` give the same arrays and the same provenance."""
+    from dataengine.annotators.estimated import NormalsAnnotator
+    from dataengine.annotators.normals_from_depth import NormalsFromDepth
+    from dataengine.sources.procedural import ProceduralSource
+
+    src = ProceduralSource(ProceduralSource.Params(frames=3, height=16, width=20), "p")
+    a, b = src.episode(0, seed=1), src.episode(0, seed=1)
+    for ep in (a, b):
+        for cam in ep.cameras:
+            cam.normal = None
+    NormalsFromDepth(NormalsFromDepth.Params()).annotate(a)
+    NormalsAnnotator(NormalsAnnotator.Params(estimator="from_depth")).annotate(b)
+    for ca, cb in zip(a.cameras, b.cameras):
+        assert np.array_equal(ca.normal, cb.normal) and ca.provenance["normal"] == cb.provenance["normal"]
