@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import shutil
@@ -72,9 +73,14 @@ def _publish(tmp: Path, out: Path) -> None:
     """Rename the complete export to `out`, never replacing an output that appeared meanwhile
     (os.replace would silently overwrite a file; a hard link fails if `out` exists)."""
     if tmp.is_dir():
-        if out.exists():
-            out.rmdir()   # an empty folder the user made for us; a non-empty one fails here
-        os.rename(tmp, out)
+        try:
+            if out.exists():
+                out.rmdir()   # an empty folder the user made for us; a non-empty one fails here
+            os.rename(tmp, out)
+        except OSError as exc:
+            if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+                raise
+            raise InputError(f"{out}: output appeared while exporting; the export was discarded") from None
         return
     try:
         os.link(tmp, out)
