@@ -152,7 +152,7 @@ def test_inspect_serve_on_a_taken_port_is_an_error_and_sends_nothing(built_datas
         port = stranger.getsockname()[1]
         proc = _cli("inspect", built_dataset, "--samples", 1, "--serve", "--port", port)
         try:
-            _, err = proc.communicate(timeout=30)
+            _, err = proc.communicate(timeout=20)  # streaming to the stranger would block here
         finally:
             os.killpg(proc.pid, signal.SIGKILL) if proc.poll() is None else None
         assert proc.returncode in (1, 2), err
@@ -172,7 +172,7 @@ def test_serve_sends_nothing_when_the_port_is_taken_after_the_free_check(monkeyp
         with pytest.raises(InputError, match=f"listening on 127.0.0.1:{port}"):
             out = sinks.open_recording("hostile", serve=True, port=port)
             out.rec.log("x", __import__("rerun").TextDocument("secret"))
-            out.close()
+            out.rec.flush(timeout_sec=2)  # (close() would wait forever on a stranger)
         assert _received(stranger) == b""
 
 
