@@ -32,7 +32,7 @@ def _can_mount() -> bool:
         return False
     with tempfile.TemporaryDirectory() as d:
         probe = f"mount -t tmpfs -o size=16k tmpfs {shlex.quote(d)}"
-        return subprocess.run(["unshare", "-m", "sh", "-c", probe], capture_output=True).returncode == 0
+        return subprocess.run(["unshare", "-m", "sh", "-c", probe], capture_output=True, check=False).returncode == 0
 
 
 MOUNT = _can_mount()
@@ -50,7 +50,7 @@ def run_script(tmp_path: Path, lines: list[str]) -> dict[str, tuple[int, str, st
               'step() { n=$1; shift; "$@" > "$LOGS/$n.out" 2> "$LOGS/$n.err"; echo $? > "$LOGS/$n.rc"; }',
               *[line if line.startswith("step ") else f"{line} || exit 99" for line in lines]]
     cmd = ["unshare", "-m", "bash", "-c", "\n".join(script)] if ROOT else ["bash", "-c", "\n".join(script)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=Path(__file__).parents[3])
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=Path(__file__).parents[3], check=False)
     assert proc.returncode == 0, proc.stderr
     return {p.stem: (int(p.read_text()), (logs / f"{p.stem}.out").read_text(),
                      (logs / f"{p.stem}.err").read_text()) for p in logs.glob("*.rc")}
@@ -146,7 +146,7 @@ def test_build_into_a_read_only_folder_errors_then_resumes(tmp_path, recipe, cle
 def test_build_under_a_regular_file_is_an_error_line(tmp_path, recipe):
     (tmp_path / "file").write_text("not a folder")
     proc = subprocess.run([sys.executable, "-m", "dataengine.cli", "build", str(recipe), "--out",
-                           str(tmp_path / "file" / "ds"), "--quiet"], capture_output=True, text=True)
+                           str(tmp_path / "file" / "ds"), "--quiet"], capture_output=True, text=True, check=False)
     assert proc.returncode == 2 and proc.stderr.startswith("error: "), proc.stderr
     assert "build stopped" in proc.stderr and "Traceback" not in proc.stderr
 

@@ -23,14 +23,14 @@ import pytest
 pytest.importorskip("pyarrow")
 pytest.importorskip("foxglove")
 
-import pyarrow.parquet as pq  # noqa: E402
+import pyarrow.parquet as pq
 
-from dataengine import cli  # noqa: E402
-from dataengine.build import build  # noqa: E402
-from dataengine.loader import resolve_shards  # noqa: E402
-from dataengine.recipe import parse_recipe  # noqa: E402
-from dataengine.shards import iter_tar_samples  # noqa: E402
-from tests.conftest import tiny_recipe  # noqa: E402
+from dataengine import cli
+from dataengine.build import build
+from dataengine.loader import resolve_shards
+from dataengine.recipe import parse_recipe
+from dataengine.shards import iter_tar_samples
+from tests.conftest import tiny_recipe
 
 
 def craft(src: Path, dst: Path, mutate, rename=lambda key: key) -> Path:
@@ -189,7 +189,7 @@ def test_sigkilled_export_leaves_no_output_and_the_rerun_cleans_up(slow_dataset,
     assert rc == -signal.SIGKILL, "the export finished before it could be killed"
     assert not out.exists()                          # never a partial output under the final name
     assert len(list(tmp_path.glob(".lr.*.tmp"))) == 1
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     assert proc.returncode == 0, proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lr"]
     assert json.loads((out / "meta" / "info.json").read_text())["total_episodes"] == 8
@@ -200,7 +200,7 @@ def test_write_error_is_an_error_line_without_traceback(built_dataset, tmp_path)
     blocker.write_text("a file where a folder should be")
     for to, name in (("lerobot", "lr"), ("mcap", "x.mcap")):
         proc = subprocess.run([sys.executable, "-m", "dataengine.cli", "export", str(built_dataset),
-                               "--to", to, str(blocker / name)], capture_output=True, text=True)
+                               "--to", to, str(blocker / name)], capture_output=True, text=True, check=False)
         assert proc.returncode == 2 and proc.stderr.startswith("error: ") and "Traceback" not in proc.stderr
         assert "is a file, not a folder" in proc.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
