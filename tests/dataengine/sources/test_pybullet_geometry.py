@@ -20,18 +20,18 @@ def world():
     src = PyBulletSource(params, "geo")
     cid = sim.client()
     w = src._simulate(cid, "pick_and_place", 3)
-    snap = w["run"].snapshots[len(w["run"].snapshots) // 2]
+    snap = w.run.snapshots[len(w.run.snapshots) // 2]
     restore(cid, snap.bodies)
-    w["cid"], w["snap"] = cid, snap
+    w.snap = snap      # the test's chosen moment, carried with the world
     return w
 
 
 def _views(world, snap=None):
-    snap = snap or world["snap"]
-    restore(world["cid"], snap.bodies)
-    for spec in world["cameras"]:
+    snap = snap or world.snap
+    restore(world.cid, snap.bodies)
+    for spec in world.cameras:
         T = spec.T_static if spec.T_static is not None else cameras.wrist_pose(*snap.hand)
-        rgb, depth, raw = cameras.render(world["cid"], T, spec.K, spec.proj, W, H, ((0, 0, 1), (1, 1, 1)))
+        rgb, depth, raw = cameras.render(world.cid, T, spec.K, spec.proj, W, H, ((0, 0, 1), (1, 1, 1)))
         yield spec, T, depth, raw
 
 
@@ -41,10 +41,10 @@ def _angle_deg(a, b):
 
 def test_backprojected_depth_meets_ray_hits(world):
     for spec, T, depth, raw in _views(world):
-        z_ray, _, uids = cameras.raycast(world["cid"], spec.K, T, H, W)
+        z_ray, _, uids = cameras.raycast(world.cid, spec.K, T, H, W)
         hit_ray = geometry.transform_points(T, geometry.backproject(z_ray, spec.K))
         hit_depth = geometry.transform_points(T, geometry.backproject(depth, spec.K))
-        primitive = (depth > 0) & (uids >= 0) & ((raw & 0xFFFFFF) != world["robot"].uid)
+        primitive = (depth > 0) & (uids >= 0) & ((raw & 0xFFFFFF) != world.robot.uid)
         err = np.linalg.norm(hit_ray - hit_depth, axis=-1)[primitive]
         assert primitive.mean() > 0.5, spec.name
         assert np.median(err) < 1e-3, (spec.name, np.median(err))
@@ -56,18 +56,18 @@ def test_principal_point_is_tinyrenderer_convention(world):
     assert spec.K[0, 2] == W / 2 and spec.K[1, 2] == H / 2 - 1
     K_centre = spec.K.copy()
     K_centre[0, 2], K_centre[1, 2] = (W - 1) / 2, (H - 1) / 2
-    z_ray, _, _ = cameras.raycast(world["cid"], K_centre, T, H, W)
+    z_ray, _, _ = cameras.raycast(world.cid, K_centre, T, H, W)
     m = (depth > 0) & (z_ray > 0)
     assert np.median(np.abs(z_ray - depth)[m]) > 5 * np.median(
-        np.abs(cameras.raycast(world["cid"], spec.K, T, H, W)[0] - depth)[m])
+        np.abs(cameras.raycast(world.cid, spec.K, T, H, W)[0] - depth)[m])
 
 
 def test_normals_match_ray_normals_on_planes_and_boxes(world):
-    scene = world["scene"]
+    scene = world.scene
     boxes = {scene.bodies[n] for n in ("table", "cube", "floor", "wall_0", "wall_1", "wall_2", "wall_3")}
     for spec, T, depth, raw in _views(world):
-        n_geo, valid = normals.normals_and_valid(world["cid"], spec.K, T, depth, raw, mode="geometry")
-        _, n_ray_world, uids = cameras.raycast(world["cid"], spec.K, T, H, W)
+        n_geo, valid = normals.normals_and_valid(world.cid, spec.K, T, depth, raw, mode="geometry")
+        _, n_ray_world, uids = cameras.raycast(world.cid, spec.K, T, H, W)
         n_ray = n_ray_world @ T[:3, :3]
         on_box = valid & np.isin(raw & 0xFFFFFF, list(boxes)) & (uids >= 0)
         assert on_box.mean() > 0.3, spec.name
@@ -85,10 +85,10 @@ def test_normals_match_ray_normals_on_planes_and_boxes(world):
 def test_projecting_a_known_world_point(world):
     """The top-face centre of the cube (at rest, first frame) projects onto a cube pixel whose
     back-projected point lies on that face."""
-    scene = world["scene"]
-    first = world["run"].snapshots[0]
+    scene = world.scene
+    first = world.run.snapshots[0]
     pos = np.array(first.bodies[scene.bodies["cube"]][0])
-    top = pos + np.array([0, 0, world["task"].half])
+    top = pos + np.array([0, 0, world.task.half])
     for spec, T, depth, raw in _views(world, first):
         if spec.name == "wrist":
             continue
@@ -104,7 +104,7 @@ def test_projecting_a_known_world_point(world):
 
 
 def test_wrist_camera_follows_the_hand(world):
-    snaps = world["run"].snapshots
+    snaps = world.run.snapshots
     a, b = cameras.wrist_pose(*snaps[0].hand), cameras.wrist_pose(*snaps[len(snaps) // 2].hand)
     assert np.linalg.norm(a[:3, 3] - b[:3, 3]) > 0.05
     ee = snaps[0].ee[:3, 3]
@@ -115,10 +115,10 @@ def test_wrist_camera_follows_the_hand(world):
 def test_robot_normals_from_the_zbuffer_follow_its_collision_hulls(world):
     """Mesh links (the Panda) get z-buffer-difference normals; the ray-cast normals of its convex
     collision hulls are a near but not exact reference (the hulls are not the drawn meshes)."""
-    robot, errs = world["robot"].uid, []
+    robot, errs = world.robot.uid, []
     for spec, T, depth, raw in _views(world):
-        n_geo, valid = normals.normals_and_valid(world["cid"], spec.K, T, depth, raw, mode="geometry")
-        n_ray, ok_ray = normals.normals_and_valid(world["cid"], spec.K, T, depth, raw,
+        n_geo, valid = normals.normals_and_valid(world.cid, spec.K, T, depth, raw, mode="geometry")
+        n_ray, ok_ray = normals.normals_and_valid(world.cid, spec.K, T, depth, raw,
                                                   mode="geometry_raycast")
         on_robot = (raw & 0xFFFFFF) == robot
         m = on_robot & valid & ok_ray
@@ -134,11 +134,11 @@ def test_robot_normals_from_the_zbuffer_follow_its_collision_hulls(world):
 def test_reused_normals_of_a_fixed_camera_equal_recomputed_ones(world):
     """A fixed camera's unchanged static pixels keep last frame's normals: the same as computing."""
     from dataengine.sources.pybullet import normals
-    snaps, cid = world["run"].snapshots, world["cid"]
-    spec = world["cameras"][0]
+    snaps, cid = world.run.snapshots, world.cid
+    spec = world.cameras[0]
     cache = normals.ShapeCache(cid)
-    moving = world["run"].moving()
-    cache.set_unmoved([u for u in world["scene"].bodies.values() if u not in moving])
+    moving = world.run.moving()
+    cache.set_unmoved([u for u in world.scene.bodies.values() if u not in moving])
     frames = []
     for snap in (snaps[len(snaps) // 3], snaps[len(snaps) // 3 + 2]):
         restore(cid, snap.bodies)
@@ -153,8 +153,8 @@ def test_reused_normals_of_a_fixed_camera_equal_recomputed_ones(world):
 
 
 def test_instance_ids_map_bodies_and_links(world):
-    scene = world["scene"]
-    robot = world["robot"].uid
+    scene = world.scene
+    robot = world.robot.uid
     raw = np.array([[-1, robot, robot + (5 << 24)], [scene.bodies["table"], 999, 0]], np.int32)
     ids = scene.instance_ids(raw)
     assert scene.labels[ids[0, 1]] == scene.labels[ids[0, 2]] == "robot"

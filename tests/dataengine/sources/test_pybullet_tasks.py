@@ -23,7 +23,7 @@ def test_suite_lists_at_least_twelve_tasks():
 @pytest.mark.parametrize("task", DEFAULT_TASKS)
 def test_expert_succeeds_on_fixed_seeds(task):
     for seed in (11, 12):
-        assert SRC._simulate(sim.client(), task, seed)["success"], (task, seed)
+        assert SRC._simulate(sim.client(), task, seed).success, (task, seed)
 
 
 def _random_policy(seed):
@@ -39,7 +39,7 @@ def _random_policy(seed):
 
 @pytest.mark.parametrize("task", DEFAULT_TASKS)
 def test_random_policy_fails(task):
-    assert not SRC._simulate(sim.client(), task, 5, policy=_random_policy(5))["success"]
+    assert not SRC._simulate(sim.client(), task, 5, policy=_random_policy(5)).success
 
 
 def _set_pos(cid, uid, xyz):
@@ -94,7 +94,7 @@ def _hand_set(task, t, cid):
 def test_success_predicate_on_hand_set_states(task):
     cid = sim.client()
     world = SRC.build_world(cid, task, 3)
-    t = world["task"]
+    t = world.task
     good, bad = _hand_set(task, t, cid)
     bad()
     assert not t.success(), "initial or failure state judged a success"

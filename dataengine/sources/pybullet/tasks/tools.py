@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pybullet as p
 from scipy.spatial.transform import Rotation
 
 from . import skills
