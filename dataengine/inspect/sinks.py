@@ -38,7 +38,7 @@ class Recording:
     rec: rr.RecordingStream
     server: subprocess.Popen | None = None   # the --serve server, kept alive until close()
     notes: list[str] = field(default_factory=list)
-    guard: "ServerGuard | None" = None
+    guard: ServerGuard | None = None
 
     def close(self, wait: bool = False) -> None:
         """Flush everything; with a --serve server, wait (for Ctrl+C) when asked, then stop it."""

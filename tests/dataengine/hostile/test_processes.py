@@ -136,14 +136,14 @@ def _received(stranger: socket.socket) -> bytes:
     while True:
         try:
             conn, _ = stranger.accept()
-        except socket.timeout:
+        except TimeoutError:
             return got
         with conn:
             conn.settimeout(0.5)
             try:
                 while chunk := conn.recv(65536):
                     got += chunk
-            except socket.timeout:
+            except TimeoutError:
                 pass
 
 
@@ -189,7 +189,8 @@ def _server_listening(parent_pid: int, port: int) -> list[psutil.Process]:
     return []
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL],
+                         ids=["SIGTERM", "SIGINT", "SIGKILL"])
 def test_inspect_serve_child_stops_when_the_parent_is_signalled(built_dataset, sig):
     port = _free_port()
     proc = _cli("inspect", built_dataset, "--samples", 1, "--serve", "--port", port)
