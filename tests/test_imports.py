@@ -7,8 +7,6 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("dataengine", "world_model")
 
@@ -91,7 +89,6 @@ def test_no_cycle_between_files():
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
 
 
-@pytest.mark.xfail(strict=True, reason="sources -> export -> inspect -> sources: being opened (issue 14)")
 def test_no_cycle_between_folders():
     # Folder A -> folder B when a module in A imports one in B. A folder's own sub-folders are
     # its rooms (a package may import its parts and they its shared files), so parent-child

@@ -9,9 +9,8 @@ from typing import Any, Iterator
 import numpy as np
 
 from ..errors import FormatError, InputError
-from ..inspect.run import iter_samples
 from ..safe_paths import check_name
-
+from ..stored import iter_samples
 
 PER_FRAME_META = ("T_world_cam", "action", "state", "ee_pose")
 

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..colour import normals_to_rgb, png_bytes
 from ..errors import InputError
-from ..inspect.colour import normals_to_rgb, png_bytes
 from .episodes import StoredEpisode, iter_episodes
 
 WORLD = "world"

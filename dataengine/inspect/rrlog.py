@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from ..colour import flow_to_rgb, normals_to_rgb, png_bytes
 from . import layout
-from .colour import flow_to_rgb, normals_to_rgb, png_bytes
 from .depth import depth_png_meter, viewer_depth
 from .points import MAX_POINTS, world_points
 from .views import ClipView, RobotView, views_from_episode, views_from_sample

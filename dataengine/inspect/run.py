@@ -2,39 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Iterator, Sequence
+from typing import Sequence
 
 from ..errors import InputError
-from ..format import decode_sample
-from ..loader import resolve_shards
-from ..shards import iter_tar_samples
+from ..stored import DEFAULT_SAMPLES, iter_samples
 from .points import MAX_POINTS
 from .rrlog import log_episode, log_sample
 from .sinks import open_recording
-
-DEFAULT_SAMPLES = 4
-
-
-def iter_samples(source, samples: int | None = DEFAULT_SAMPLES,
-                 keys: Sequence[str] | None = None) -> Iterator[dict]:
-    """Decoded samples in stored order: the first `samples`, or exactly those with `keys`
-    (InputError naming the missing keys if any is not in the dataset)."""
-    wanted = list(keys) if keys else None
-    found: set[str] = set()
-    count = 0
-    for ref in resolve_shards(source):
-        for key, members in iter_tar_samples(ref.url):
-            if wanted is not None and key not in wanted:
-                continue
-            yield decode_sample(members, f"{ref.url}: sample {key!r}", key=key)
-            found.add(key)
-            count += 1
-            if (wanted is None and samples is not None and count >= samples) or \
-                    (wanted is not None and found == set(wanted)):
-                return
-    if wanted is not None and found != set(wanted):
-        missing = [k for k in wanted if k not in found]
-        raise InputError(f"{source}: no samples with keys {missing}")
 
 
 def log_dataset(rec, source, samples: int | None = DEFAULT_SAMPLES,

@@ -1,4 +1,4 @@
-"""A source that reads a local LeRobot v3.0 dataset folder as episodes (layout: export/lerobot_schema.py).
+"""A source that reads a local LeRobot v3.0 dataset folder as episodes (layout: dataengine/lerobot_schema.py).
 
 Use it to annotate an existing LeRobot dataset with depth, normals and flow: each LeRobot episode
 becomes one Episode with one CameraClip per video (or image) feature. What the folder carries is
@@ -17,9 +17,9 @@ import numpy as np
 from pydantic import Field
 
 from .. import geometry
+from .. import lerobot_schema as S
 from ..episode import CameraClip, Episode
 from ..errors import InputError
-from ..export import lerobot_schema as S
 from .base import SourceParams
 from .lerobot_read import frame_rows, read_frames
 

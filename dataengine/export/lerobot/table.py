@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pyarrow as pa
 
-from . import lerobot_schema as S
-from .episodes import StoredEpisode
+from ... import lerobot_schema as S
+from ..episodes import StoredEpisode
 
 BIG = ("T_world_cam", "action", "state", "ee_pose")  # carried as features, not in the JSON
 

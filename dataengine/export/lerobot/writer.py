@@ -1,4 +1,4 @@
-"""`dataengine export DIR --to lerobot OUT`: a LeRobot v3.0 dataset (layout: lerobot_schema.py).
+"""`dataengine export DIR --to lerobot OUT`: a LeRobot v3.0 dataset (layout: dataengine/lerobot_schema.py).
 
 Every episode of the dataset becomes one LeRobot episode with all of its cameras; the task is the
 instruction. RGB goes to one H.264 stream per camera, everything else (depth, normals, K, poses,
@@ -16,13 +16,13 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from ..errors import InputError
-from ..safe_paths import inside
-from . import lerobot_schema as S
-from .episodes import StoredEpisode, iter_episodes
-from .lerobot_stats import RunningStats, video_stats, video_stats_json
-from .lerobot_table import columns_for, meta_columns, tasks_table
-from .lerobot_video import CODEC, VideoStream
+from ... import lerobot_schema as S
+from ...errors import InputError
+from ...safe_paths import inside
+from ..episodes import StoredEpisode, iter_episodes
+from .stats import RunningStats, video_stats, video_stats_json
+from .table import columns_for, meta_columns, tasks_table
+from .video import CODEC, VideoStream
 
 
 class LeRobotWriter:
