@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import json
 import re
-from dataclasses import dataclass
 from typing import Any, Iterable
 
 import cv2
 
+from .encoding import Encoding
 from .episode import CameraClip, Episode
 from .errors import FormatError
 from .meta_check import MetaError, check_meta
@@ -35,16 +35,6 @@ MODALITIES = NAMES                    # every modality, in table order (dataengi
 MAX_SAMPLE_DECODED_BYTES = 4 << 30   # default per-sample budget of decoded arrays (4 GiB)
 ACTION_CONVENTION = ("[x, y, z, rx, ry, rz, gripper]: target end-effector position (m, world frame) "
                      "and orientation (axis-angle, rad) for the next step; gripper 1 = closed")
-
-
-@dataclass(frozen=True)
-class Encoding:
-    rgb: str = "png"            # "png" | "h264"
-    depth: str = "png16"        # "png16" (falls back to "npy" when a clip does not fit) | "npy"
-    normal: str = "png16"       # "png16" | "npy"
-    flow: str = "png16"         # "png16" (falls back to "npy" beyond +-512 px) | "npy"
-    png_level: int = 1          # zlib level for PNG members
-    h264_crf: int = 18
 
 
 def sample_key(episode_id: str, camera: str) -> str:

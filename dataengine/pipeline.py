@@ -20,9 +20,10 @@ from typing import Any, Iterable, Iterator
 
 from . import __version__
 from .annotators import make_annotator
+from .encoding import Encoding
 from .episode import Episode
 from .errors import BuildError, DataEngineError, InputError
-from .format import Encoding, encode_clip
+from .format import encode_clip
 from .memory import retain_freed_memory
 from .plan import Task, Unit
 from .recipe import Recipe
@@ -218,7 +219,7 @@ def build_steps(recipe: Recipe) -> list:
                   for s in recipe.sources}
     annotate = [Annotate(a.type, a.params, a.sources) for a in recipe.annotators]
     return [ReadEpisodes(recipe), *annotate, CheckEpisodes(),
-            EncodeSamples(recipe.encoding.to_encoding(), provenance),
+            EncodeSamples(recipe.encoding, provenance),
             WriteShards(recipe.shards.max_samples, recipe.shards.max_bytes)]
 
 

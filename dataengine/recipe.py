@@ -22,10 +22,17 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from .encoding import Encoding
 from .errors import InputError, RecipeError
-from .format import Encoding
-from .limits import (MAX_EPISODES, MAX_RECIPE_BYTES, MAX_RECIPE_DEPTH, MAX_RECIPE_NODES, clip,
-                     short_repr, source_param_problems)
+from .limits import (
+    MAX_EPISODES,
+    MAX_RECIPE_BYTES,
+    MAX_RECIPE_DEPTH,
+    MAX_RECIPE_NODES,
+    clip,
+    short_repr,
+    source_param_problems,
+)
 from .safe_yaml import format_loc as _format_loc
 from .safe_yaml import load as _load_yaml
 
@@ -69,18 +76,6 @@ class ShardConfig(_Strict):
         return v
 
 
-class EncodingConfig(_Strict):
-    rgb: Literal["png", "h264"] = "png"
-    depth: Literal["png16", "npy"] = "png16"
-    normal: Literal["png16", "npy"] = "png16"
-    flow: Literal["png16", "npy"] = "png16"     # 16-bit, 1/64 px steps; npy = float32 lossless
-    png_level: int = Field(1, ge=0, le=9)
-    h264_crf: int = Field(18, ge=0, le=51)
-
-    def to_encoding(self) -> Encoding:
-        return Encoding(**self.model_dump())
-
-
 class ExecutorConfig(_Strict):
     type: Literal["local", "ray"] = "local"
     workers: int = Field(2, ge=0, description="worker processes (0: run in the calling process)")
@@ -98,7 +93,7 @@ class Recipe(_Strict):
     annotators: list[AnnotatorConfig] = Field(default_factory=list)
     splits: dict[str, float] = Field(default_factory=lambda: {"train": 1.0})
     shards: ShardConfig = Field(default_factory=ShardConfig)
-    encoding: EncodingConfig = Field(default_factory=EncodingConfig)
+    encoding: Encoding = Field(default_factory=Encoding)
     executor: ExecutorConfig = Field(default_factory=ExecutorConfig)
     on_error: Literal["stop", "skip"] = "stop"
     max_failures: int | None = Field(None, ge=0, description="stop once this many units failed")
