@@ -19,8 +19,8 @@ from pydantic import Field
 
 from .base import DepthResult, EstimatorParams
 from .temporal import align_windows, normalise_clip
-from .torch_device import resolve_device
-from .weights import check_folder, folder_identity
+from ..models.device import resolve_device
+from ..models.weights import check_folder, folder_identity
 
 
 class DepthAnything:

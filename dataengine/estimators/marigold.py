@@ -22,8 +22,8 @@ from pydantic import Field
 from ..geometry import normals_from_opengl
 from .base import DepthResult, EstimatorParams, NormalResult
 from .temporal import align_windows, normalise_clip
-from .torch_device import resolve_device
-from .weights import check_folder, folder_identity
+from ..models.device import resolve_device
+from ..models.weights import check_folder, folder_identity
 
 COMPONENTS = ("unet", "vae", "scheduler", "text_encoder", "tokenizer")
 
