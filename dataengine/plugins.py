@@ -1,4 +1,5 @@
-"""Registries of sources and annotators: built-ins plus third-party plug-ins from entry points.
+"""Registries of sources, annotators and estimators: entry points (the built-ins are entry points of
+this package, declared in pyproject.toml) plus the DATAENGINE_PLUGINS variable.
 
 Plug-ins are found through the entry point groups `dataengine.sources`, `dataengine.annotators` and
 `dataengine.{depth,normal,flow}_estimators` and imported only when a recipe names them, so a broken
@@ -24,39 +25,12 @@ ENV_VAR = "DATAENGINE_PLUGINS"
 _TARGET_RE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$")
 _NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_\-]*$")
 
-BUILTIN_SOURCES = {
-    "procedural": "dataengine.sources.procedural:ProceduralSource",
-    "pybullet": "dataengine.sources.pybullet:PyBulletSource",
-    "lerobot": "dataengine.sources.lerobot:LeRobotSource",
-    "video": "dataengine.sources.video:VideoSource",
-    "frame_folder": "dataengine.sources.frame_folder:FrameFolderSource",
-    "mcap": "dataengine.sources.mcap:McapSource",
-}
-BUILTIN_ANNOTATORS = {
-    "normals_from_depth": "dataengine.annotators.normals_from_depth:NormalsFromDepth",
-    "depth": "dataengine.annotators.estimated:DepthAnnotator",
-    "normals": "dataengine.annotators.estimated:NormalsAnnotator",
-    "flow": "dataengine.annotators.estimated:FlowAnnotator",
-}
-# Estimators (dataengine/estimators): one registry per family, run by the family annotators.
-BUILTIN_DEPTH_ESTIMATORS = {
-    "sensor": "dataengine.estimators.sensor_depth:SensorDepth",
-    "depth_anything": "dataengine.estimators.depth_anything:DepthAnything",
-    "marigold": "dataengine.estimators.marigold:MarigoldDepth",
-}
-BUILTIN_NORMAL_ESTIMATORS = {
-    "from_depth": "dataengine.estimators.normals_from_depth:NormalsFromMetricDepth",
-    "marigold": "dataengine.estimators.marigold:MarigoldNormals",
-}
-BUILTIN_FLOW_ESTIMATORS = {
-    "opencv_dis": "dataengine.estimators.flow_opencv:DISFlow",
-    "opencv_farneback": "dataengine.estimators.flow_opencv:FarnebackFlow",
-}
-GROUPS = {"source": ("dataengine.sources", BUILTIN_SOURCES),
-          "annotator": ("dataengine.annotators", BUILTIN_ANNOTATORS),
-          "depth_estimator": ("dataengine.depth_estimators", BUILTIN_DEPTH_ESTIMATORS),
-          "normal_estimator": ("dataengine.normal_estimators", BUILTIN_NORMAL_ESTIMATORS),
-          "flow_estimator": ("dataengine.flow_estimators", BUILTIN_FLOW_ESTIMATORS)}
+PROJECT = "tesseract-dataengine"
+# kind -> entry point group. The built-ins are registered exactly like third-party plug-ins, as
+# entry points in pyproject.toml: that table is the one list of what exists (an install refreshes it).
+GROUPS = {"source": "dataengine.sources", "annotator": "dataengine.annotators",
+          "depth_estimator": "dataengine.depth_estimators", "normal_estimator": "dataengine.normal_estimators",
+          "flow_estimator": "dataengine.flow_estimators"}
 
 
 def _from_environment(kind: str) -> dict[str, str]:
@@ -82,14 +56,20 @@ def _parse_entry(entry: str) -> tuple[str, str, str]:
 
 def _registry(kind: str) -> dict[str, tuple[str, str]]:
     """name -> ('module:attr', where it was registered) for every plug-in of a kind."""
-    group, builtins = GROUPS[kind]
-    found = {name: (target, "built-in") for name, target in builtins.items()}
-    for ep in entry_points(group=group):
-        dist = getattr(ep.dist, "name", None)
-        where = f"entry point {ep.name!r} in group {group!r}" + (f" of {dist}" if dist else "")
+    group = GROUPS[kind]
+    found: dict[str, tuple[str, str]] = {}
+    # Ours first: a third-party package cannot take over a built-in name.
+    for ep in sorted(entry_points(group=group), key=lambda ep: _dist(ep) != PROJECT):
+        dist = _dist(ep)
+        where = "built-in" if dist == PROJECT else \
+            f"entry point {ep.name!r} in group {group!r}" + (f" of {dist}" if dist else "")
         found.setdefault(ep.name, (ep.value, where))
     found.update({n: (t, ENV_VAR) for n, t in _from_environment(kind).items()})
     return found
+
+
+def _dist(ep) -> str | None:
+    return getattr(ep.dist, "name", None)
 
 
 def available(kind: str) -> dict[str, str]:

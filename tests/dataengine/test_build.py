@@ -61,7 +61,7 @@ def test_output_of_another_recipe_is_refused(tmp_path):
 
 @pytest.fixture
 def failing_source(monkeypatch):
-    monkeypatch.setitem(plugins.BUILTIN_SOURCES, "failing", "tests.dataengine.failing_source:FailingSource")
+    monkeypatch.setenv(plugins.ENV_VAR, "source:failing=tests.dataengine.failing_source:FailingSource")
 
 
 def _failing_recipe(policy):

@@ -55,3 +55,21 @@ def test_defaults_are_resolved_and_hash_ignores_executor():
     c = parse_recipe(tiny_recipe(seed=8))
     assert a.content_hash() == b.content_hash() != c.content_hash()
     assert parse_recipe(__import__("yaml").safe_load(a.to_yaml())) == a
+
+
+def test_builtins_are_the_entry_points_of_pyproject():
+    """One registry: pyproject's entry points are what the installed package registers, every
+    one of them loads, and the built-in sources include pybullet (a stale install fails here)."""
+    import tomllib
+    from pathlib import Path
+
+    from dataengine import plugins
+
+    project = tomllib.loads((Path(__file__).resolve().parents[2] / "pyproject.toml").read_text())
+    declared = project["project"]["entry-points"]
+    for kind, group in plugins.GROUPS.items():
+        builtins = {n: t for n, (t, where) in plugins._registry(kind).items() if where == "built-in"}
+        assert builtins == declared[group], f"{group}: reinstall (pip install -e .) after editing pyproject"
+        for name in builtins:
+            plugins.load_class(kind, name)
+    assert "pybullet" in declared["dataengine.sources"]

@@ -22,8 +22,8 @@ def episode(depth=None, kind="metric"):
 
 @pytest.fixture
 def counting(monkeypatch):
-    monkeypatch.setitem(plugins.BUILTIN_DEPTH_ESTIMATORS, "counting",
-                        "tests.dataengine.annotators.counting_estimator:CountingDepth")
+    monkeypatch.setenv(plugins.ENV_VAR,
+                       "depth_estimator:counting=tests.dataengine.annotators.counting_estimator:CountingDepth")
     counting_estimator.CALLS["n"] = 0
     return counting_estimator.CALLS
 
