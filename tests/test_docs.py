@@ -39,3 +39,34 @@ def test_source_comments_name_existing_files():
     missing = sorted({f"{p.relative_to(ROOT)}: {m}" for p in SOURCES for m in mention.findall(p.read_text())
                       if not (ROOT / m).exists()})
     assert not missing, missing
+
+
+def _layout_entries() -> set[str]:
+    """Paths the README's layout table names: `dataengine/x.py`, then `y.py` / `z/` in the same
+    cell relative to the first entry's folder."""
+    text = (ROOT / "README.md").read_text()
+    table = text[text.index("## Layout"):text.index("## Benchmarks")]
+    names = set()
+    for row in table.splitlines():
+        if not row.startswith("| `"):
+            continue
+        cell = row.split("|")[1]
+        base = None
+        for item in re.findall(r"`([^`]+)`", cell):
+            if base is None or "/" in item.rstrip("/"):
+                base = item.rstrip("/").split("/")[0]
+                names.add(item.rstrip("/"))
+            else:
+                names.add(f"{base}/{item.rstrip('/')}")
+    return names
+
+
+def test_readme_layout_matches_the_tree():
+    named = _layout_entries()
+    missing = sorted(n for n in named if not (ROOT / n).exists())
+    assert not missing, f"the README layout names paths that do not exist: {missing}"
+    tree = {f"{pkg}/{p.name}" for pkg in ("dataengine", "world_model") for p in (ROOT / pkg).iterdir()
+            if p.name != "__init__.py" and not p.name.startswith((".", "__")) and
+            (p.suffix == ".py" or p.is_dir())}
+    unnamed = sorted(tree - named)
+    assert not unnamed, f"the README layout does not name: {unnamed}"
