@@ -15,7 +15,6 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
 from tqdm import tqdm
 
 from .errors import InputError
@@ -73,9 +72,11 @@ def prepare_output(recipe: Recipe, store, overwrite: bool) -> None:
         store.remove_all()
     stored = store.read_bytes(RECIPE_FILE)
     if stored is not None:
+        from . import safe_yaml
         from .recipe import parse_recipe
 
-        old = parse_recipe(yaml.safe_load(stored), store.join(RECIPE_FILE))
+        where = store.join(RECIPE_FILE)   # the folder's recipe is input like any other
+        old = parse_recipe(safe_yaml.load(stored, where), where)
         if old.content_hash() != recipe.content_hash():
             raise InputError(f"{store.url}: holds a build of a different recipe (hash "
                              f"{old.content_hash()}, this one {recipe.content_hash()}); use another "
