@@ -103,3 +103,21 @@ def set_member(name: str, data: bytes):
     def change(key, members):
         return key, {**members, name: data}
     return change
+
+
+class CliResult:
+    def __init__(self, returncode: int, stdout: str, stderr: str):
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
+
+
+def run_cli(*args: str) -> CliResult:
+    """`dataengine ARGS` in this process (the real CLI entry point, without a fresh interpreter's
+    2 s of imports); an exception escaping `main` fails the test, as a traceback would."""
+    import contextlib
+
+    from dataengine.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(list(args))
+    return CliResult(code, out.getvalue(), err.getvalue())

@@ -10,7 +10,6 @@ import subprocess
 import sys
 import zlib
 
-import numpy as np
 import pytest
 from torch.utils.data import DataLoader
 
@@ -22,8 +21,7 @@ from . import craft
 DEEP = "[" * 100_000 + "]" * 100_000
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "dataengine.cli", *args], capture_output=True, text=True)
+_cli = craft.run_cli
 
 
 def _png_header_only(rows: int, cols: int, colour: int = 2, depth: int = 8) -> bytes:

@@ -4,8 +4,6 @@ leave the dataset root; `info` never shows a traceback."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import pytest
 
@@ -15,8 +13,7 @@ from dataengine.errors import InputError
 from . import craft
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "dataengine.cli", *args], capture_output=True, text=True)
+_cli = craft.run_cli
 
 
 def _edit(m, path, value):
