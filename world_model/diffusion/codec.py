@@ -1,0 +1,77 @@
+"""Latent codecs: what the transformer's frames are made of.
+
+`PixelUnshuffle(f)`: a parameter-free, exactly invertible codec for the CPU presets: each frame's
+f x f pixel blocks become channels ([3, H, W] -> [3 f^2, H/f, W/f]); no temporal compression, so any
+frame count round-trips. Chosen over a tiny trained VAE for the CPU presets because it costs
+nothing, cannot lose detail that a small VAE would blur, and needs no training run of its own.
+
+`CogVideoXVAE`: diffusers' AutoencoderKLCogVideoX from a local folder (frozen) for the full-size
+presets: 8x spatial, 4x temporal compression, 16 latent channels. It round-trips only 8k+1 frames
+(9, 17, ..., 49); other counts are refused, not silently padded.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+
+from dataengine.errors import InputError
+from dataengine.models.weights import check_folder
+
+
+class PixelUnshuffle:
+    def __init__(self, factor: int = 2):
+        self.factor = factor
+        self.channels = 3 * factor * factor
+
+    def check(self, frames: int, height: int, width: int) -> None:
+        if height % self.factor or width % self.factor:
+            raise InputError(f"pixel-unshuffle codec: {height}x{width} frames are not multiples of "
+                             f"{self.factor}")
+
+    def encode(self, video: torch.Tensor) -> torch.Tensor:
+        """[B, T, 3, H, W] in [-1, 1] -> [B, T, 3 f^2, H/f, W/f]."""
+        B, T = video.shape[:2]
+        self.check(T, *video.shape[-2:])
+        return F.pixel_unshuffle(video.flatten(0, 1), self.factor).unflatten(0, (B, T))
+
+    def decode(self, latents: torch.Tensor) -> torch.Tensor:
+        B, T = latents.shape[:2]
+        return F.pixel_shuffle(latents.flatten(0, 1), self.factor).unflatten(0, (B, T))
+
+    def latent_frames(self, frames: int) -> int:
+        return frames
+
+
+class CogVideoXVAE:
+    """Frozen AutoencoderKLCogVideoX from a local diffusers folder (e.g. CogVideoX-5b-I2V/vae)."""
+
+    def __init__(self, folder: str | Path, device="cpu", dtype=torch.float32):
+        from diffusers import AutoencoderKLCogVideoX
+
+        root = check_folder(folder, "CogVideoX VAE")
+        self.vae = AutoencoderKLCogVideoX.from_pretrained(str(root), local_files_only=True).to(device, dtype)
+        self.vae.requires_grad_(False).eval()
+        self.scaling = float(self.vae.config.scaling_factor)
+        self.channels = int(self.vae.config.latent_channels)
+        self.temporal = int(getattr(self.vae.config, "temporal_compression_ratio", 4))
+
+    def check(self, frames: int, height: int, width: int) -> None:
+        if (frames - 1) % (2 * self.temporal) or height % 8 or width % 8:
+            raise InputError(f"CogVideoX VAE: {frames} frames of {height}x{width}: only 8k+1 frames "
+                             f"(9, 17, ..., 49) of sides divisible by 8 round-trip")
+
+    @torch.no_grad()
+    def encode(self, video: torch.Tensor) -> torch.Tensor:
+        self.check(*video.shape[1:2], *video.shape[-2:])
+        z = self.vae.encode(video.transpose(1, 2)).latent_dist.sample()
+        return (z * self.scaling).transpose(1, 2)
+
+    @torch.no_grad()
+    def decode(self, latents: torch.Tensor) -> torch.Tensor:
+        return self.vae.decode((latents / self.scaling).transpose(1, 2)).sample.transpose(1, 2)
+
+    def latent_frames(self, frames: int) -> int:
+        return (frames - 1) // self.temporal + 1

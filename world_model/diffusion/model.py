@@ -1,0 +1,148 @@
+"""The RGB-DN video diffusion transformer (paper Sec. 4.1) on diffusers' CogVideoX blocks, and its
+size presets (DiT style: modules plus presets in one file; the noise schedule is schedule.py).
+
+Input per latent frame: [v_t, v_0, d_t, d_0, n_t, n_0], C channels each (the noisy and the first
+frame's latents of RGB, depth and normals). The backbone is diffusers' stock
+`CogVideoXTransformer3DModel` with in_channels = 6C: its one patch projection is the paper's sum of
+an RGB projector and zero-initialised depth and normal projectors (the new input columns start at
+zero, so an untrained model sees RGB only, as the pretrained one did). RGB comes out of the stock
+output projection. The depth/normal head (`dn_out_proj`, `dn_out`) reads the predicted RGB, the
+depth and normal latents and the backbone's hidden states after `norm_out`, taken with a forward
+hook, never a copy of the backbone's `forward`. Parameter names follow the released TesserAct
+checkpoint (`released.py` maps them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+
+import torch
+from torch import nn
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    layers: int
+    heads: int
+    head_dim: int
+    latent_channels: int            # C: channels per modality and latent frame
+    text_dim: int                   # width of the text encoder's token embeddings
+    max_text_tokens: int
+    time_embed_dim: int
+    sample_frames: int              # latent frames, height, width the RoPE grid is based on
+    sample_height: int
+    sample_width: int
+    patch: int = 2
+    dn_hidden: int | None = None    # DN head width (default: width / 4, as released)
+    learned_positions: bool = False  # CogVideoX-5b-I2V adds learned positions to RoPE
+
+    @property
+    def width(self) -> int:
+        return self.heads * self.head_dim
+
+
+PRESETS: dict[str, ModelConfig] = {
+    # 2 CPU cores, minutes: pixel-unshuffle latents of 32x32 RGB-DN clips (C = 12), MiniLM text
+    "tiny": ModelConfig(layers=2, heads=2, head_dim=32, latent_channels=12, text_dim=384,
+                        max_text_tokens=32, time_embed_dim=64, sample_frames=9, sample_height=16,
+                        sample_width=16),
+    # a CPU-hours / small-GPU model on 64x64 clips
+    "small": ModelConfig(layers=8, heads=4, head_dim=64, latent_channels=12, text_dim=384,
+                         max_text_tokens=32, time_embed_dim=256, sample_frames=13, sample_height=32,
+                         sample_width=32),
+    # the paper's: CogVideoX-5b-I2V (42 layers, 48 x 64 heads, T5-XXL text, VAE latents of 16
+    # channels, 49 frames 480x640 -> 13 x 60 x 80 latents)
+    "paper": ModelConfig(layers=42, heads=48, head_dim=64, latent_channels=16, text_dim=4096,
+                         max_text_tokens=226, time_embed_dim=512, sample_frames=13, sample_height=60,
+                         sample_width=90, learned_positions=True),
+}
+
+
+def get_preset(name: str, **overrides) -> ModelConfig:
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}")
+    return replace(PRESETS[name], **overrides)
+
+
+class Conv3DNet(nn.Module):
+    """Conv3d stack with ReLU; `model` indices match the released checkpoint (0, 2, 4)."""
+
+    def __init__(self, cin: int, hidden: int, cout: int):
+        super().__init__()
+        self.model = nn.Sequential(nn.Conv3d(cin, hidden, 5, padding=2), nn.ReLU(),
+                                   nn.Conv3d(hidden, hidden, 5, padding=2), nn.ReLU(),
+                                   nn.Conv3d(hidden, cout, 3, padding=1))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.model(x)
+
+
+class MLP(nn.Module):
+    def __init__(self, cin: int, hidden: int, cout: int):
+        super().__init__()
+        self.model = nn.Sequential(nn.Linear(cin, hidden), nn.ReLU(), nn.Linear(hidden, cout))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.model(x)
+
+
+class RGBDNTransformer(nn.Module):
+    def __init__(self, cfg: ModelConfig):
+        super().__init__()
+        from diffusers import CogVideoXTransformer3DModel
+
+        self.cfg = cfg
+        C, p, D = cfg.latent_channels, cfg.patch, cfg.width
+        self.transformer = CogVideoXTransformer3DModel(
+            num_attention_heads=cfg.heads, attention_head_dim=cfg.head_dim, in_channels=6 * C,
+            out_channels=C, time_embed_dim=cfg.time_embed_dim, text_embed_dim=cfg.text_dim,
+            num_layers=cfg.layers, sample_width=cfg.sample_width, sample_height=cfg.sample_height,
+            sample_frames=(cfg.sample_frames - 1) * 4 + 1, patch_size=p,
+            max_text_seq_length=cfg.max_text_tokens, use_rotary_positional_embeddings=True,
+            use_learned_positional_embeddings=cfg.learned_positions)
+        with torch.no_grad():   # depth and normal projectors start at zero (paper Sec. 4.1)
+            self.transformer.patch_embed.proj.weight[:, 2 * C:] = 0
+        hidden = cfg.dn_hidden or D // 4
+        self.dn_out_proj = Conv3DNet(5 * C, hidden, hidden)
+        self.dn_out = MLP(D + hidden * p * p, 2 * D, 2 * C * p * p)
+        self._final_hidden: torch.Tensor | None = None
+        self.transformer.norm_out.register_forward_hook(self._keep_final_hidden)
+
+    def _keep_final_hidden(self, module, args, output) -> None:
+        self._final_hidden = output
+
+    def forward(self, latents: torch.Tensor, text: torch.Tensor, timestep: torch.Tensor) -> torch.Tensor:
+        """latents [B,F,6C,h,w], text [B,L,text_dim], timestep [B] -> [B,F,3C,h,w] (RGB, depth,
+        normal predictions; what they predict, noise, velocity or clean latents, is the schedule's)."""
+        B, F, C6, h, w = latents.shape
+        C, p = self.cfg.latent_channels, self.cfg.patch
+        if C6 != 6 * C or h % p or w % p:
+            raise ValueError(f"latents {tuple(latents.shape)}: expected [B, F, {6 * C}, h, w] with h, w "
+                             f"multiples of {p}")
+        rotary = rotary_embedding(self.cfg, F, h // p, w // p, latents.device)
+        rgb = self.transformer(latents, text, timestep, image_rotary_emb=rotary, return_dict=False)[0]
+        hidden, self._final_hidden = self._final_hidden, None
+        dn_in = torch.cat([rgb, latents[:, :, 2 * C:]], dim=2).transpose(1, 2)   # [B,5C,F,h,w]
+        feat = self.dn_out_proj(dn_in).transpose(1, 2)                          # [B,F,c,h,w]
+        feat = feat.reshape(B, F, -1, h // p, p, w // p, p).permute(0, 1, 3, 5, 2, 4, 6)
+        feat = feat.flatten(4, 6).flatten(1, 3)                                 # [B,F*h/p*w/p, c*p*p]
+        dn = self.dn_out(torch.cat([hidden, feat], dim=-1))
+        dn = dn.reshape(B, F, h // p, w // p, -1, p, p).permute(0, 1, 4, 2, 5, 3, 6)
+        dn = dn.flatten(5, 6).flatten(3, 4)                                     # [B,F,2C,h,w]
+        return torch.cat([rgb, dn], dim=2)
+
+    def config_dict(self) -> dict:
+        return asdict(self.cfg)
+
+
+def rotary_embedding(cfg: ModelConfig, frames: int, grid_h: int, grid_w: int, device):
+    """3D RoPE (cos, sin) for a frames x grid_h x grid_w token grid, cropped from the preset's base
+    grid as diffusers' CogVideoX pipeline does (so released weights see the positions they saw)."""
+    from diffusers.models.embeddings import get_3d_rotary_pos_embed
+    from diffusers.pipelines.cogvideo.pipeline_cogvideox import get_resize_crop_region_for_grid
+
+    base_h, base_w = cfg.sample_height // cfg.patch, cfg.sample_width // cfg.patch
+    crops = get_resize_crop_region_for_grid((grid_h, grid_w), base_w, base_h)
+    cos, sin = get_3d_rotary_pos_embed(embed_dim=cfg.head_dim, crops_coords=crops,
+                                       grid_size=(grid_h, grid_w), temporal_size=frames, device=device)
+    return cos, sin
