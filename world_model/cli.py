@@ -4,6 +4,7 @@ dataengine.errors, so the exit status means the same in both CLIs: 0 done, 1 a c
 problems, 2 bad usage or bad input.
 
     world-model reconstruct DATASET_OR_TAR --out DIR ...   (world_model/reconstruct/run.py)
+    world-model train DATA --preset tiny --out RUN --max-steps N [--resume]   (diffusion/train.py)
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from dataengine.errors import DataEngineError
 VERBS = {
     "reconstruct": ("world_model.reconstruct.run",
                     "refine depth and build 4D point clouds from RGB-DN clips"),
+    "train": ("world_model.diffusion.train", "train the RGB-DN video diffusion world model on shards"),
 }
 
 

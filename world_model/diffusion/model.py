@@ -131,6 +131,14 @@ class RGBDNTransformer(nn.Module):
         dn = dn.flatten(5, 6).flatten(3, 4)                                     # [B,F,2C,h,w]
         return torch.cat([rgb, dn], dim=2)
 
+    def zero_output(self) -> None:
+        """Zero the last layers of both heads: an untrained model predicts 0 (with the "residual"
+        objective: no change from the first frame, schedule.py)."""
+        with torch.no_grad():
+            for layer in (self.transformer.proj_out, self.dn_out.model[-1]):
+                layer.weight.zero_()
+                layer.bias.zero_()
+
     def config_dict(self) -> dict:
         return asdict(self.cfg)
 

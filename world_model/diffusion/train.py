@@ -1,0 +1,270 @@
+"""Training the RGB-DN world model: an explicit loop (nanoGPT / DiT style) over `open_dataset` clips.
+
+    world-model train DATA --preset tiny --out RUN [--max-steps N] [--resume]
+
+Per step: a batch of clips -> images -> latents (codec) -> a timestep and noise per sample ->
+the model's prediction on [x_t, first-frame conditioning] -> per-modality MSE against the
+objective's target, masked by what each sample has -> AdamW with linear warm-up, gradient
+clipping, EMA. The text is dropped (zeroed) for 10 % of the samples, so that sampling can use
+classifier-free guidance. Checkpoints (dataengine.models.checkpoint) hold model, EMA, optimizer,
+the noise generator's state and the data position, so a resumed run continues with the losses an
+uninterrupted run would have had. Metrics go to RUN/metrics.jsonl, one line per step.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+
+from dataengine.errors import InputError
+from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+
+from . import batches
+from .codec import PixelUnshuffle
+from .model import RGBDNTransformer, get_preset
+from .schedule import Schedule
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    preset: str = "tiny"
+    frames: int = 9                 # frames per clip (evenly spaced over the episode)
+    height: int = 32
+    width: int = 32
+    batch_size: int = 4
+    lr: float = 3e-4
+    betas: tuple[float, float] = (0.9, 0.95)
+    weight_decay: float = 1e-3
+    warmup: int = 20
+    grad_clip: float = 1.0
+    ema: float = 0.99
+    text_dropout: float = 0.1
+    objective: str = "residual"
+    checkpoint_every: int = 100
+    seed: int = 0
+    model: dict = field(default_factory=dict)   # ModelConfig overrides (tests: smaller still)
+
+
+TRAIN_PRESETS = {
+    "tiny": TrainConfig(),
+    "small": TrainConfig(preset="small", frames=13, height=64, width=64, lr=2e-4),
+    "paper": TrainConfig(preset="paper", frames=49, height=480, width=640, batch_size=1, lr=5e-5,
+                         warmup=200, objective="release", checkpoint_every=1000),
+}
+
+
+class Trainer:
+    def __init__(self, data: str, out: Path, cfg: TrainConfig):
+        self.data, self.out, self.cfg = data, Path(out), cfg
+        self.codec = self._codec()
+        mcfg = get_preset(cfg.preset, **cfg.model)
+        torch.manual_seed(cfg.seed)
+        self.model = RGBDNTransformer(mcfg)
+        self.schedule = Schedule(cfg.objective)
+        if self.schedule.residual:
+            self.model.zero_output()
+        self.ema = {k: v.detach().clone() for k, v in self.model.state_dict().items()}
+        self.opt = torch.optim.AdamW(self.model.parameters(), lr=cfg.lr, betas=cfg.betas,
+                                     weight_decay=cfg.weight_decay)
+        self.sched = self.schedule.scheduler("ddpm")
+        self.text = _text_encoder(mcfg)
+        self.gen = torch.Generator().manual_seed(cfg.seed)
+        self.step, self.epoch, self.batch_in_epoch = 0, 0, 0
+
+    def _codec(self):
+        if self.cfg.preset == "paper":
+            raise InputError("the paper preset trains on CogVideoX VAE latents: give the VAE folder "
+                             "(not yet wired into `world-model train`; see docs/world_model.md)")
+        return PixelUnshuffle(2)
+
+    # -- data ----------------------------------------------------------------------------------
+    def dataset(self):
+        from dataengine import open_dataset
+
+        return open_dataset(self.data, split="train", modalities=list(batches.MODALITIES),
+                            num_frames=self.cfg.frames, resize=(self.cfg.height, self.cfg.width),
+                            shuffle=True, seed=self.cfg.seed)
+
+    def batches(self):
+        """(epoch, index in epoch, collated batch) forever, resuming at the saved position."""
+        from torch.utils.data import DataLoader
+
+        ds = self.dataset()
+        while True:
+            ds.set_epoch(self.epoch)
+            loader = DataLoader(ds, batch_size=self.cfg.batch_size, collate_fn=batches.collate,
+                                drop_last=True)
+            for i, batch in enumerate(loader):
+                if i < self.batch_in_epoch:
+                    continue            # resuming mid-epoch: these were trained on already
+                self.batch_in_epoch = i + 1
+                yield batch
+            if self.batch_in_epoch == 0:
+                raise InputError(f"{self.data}: no complete batch of {self.cfg.batch_size} clips "
+                                 f"in the train split")
+            self.epoch, self.batch_in_epoch = self.epoch + 1, 0
+
+    # -- one step ------------------------------------------------------------------------------
+    def loss(self, batch: dict) -> tuple[torch.Tensor, dict]:
+        b = batches.make_batch(batch, self.codec, self.gen, augment=True)
+        B = b.z.shape[0]
+        x0 = b.z - b.first if self.schedule.residual else b.z
+        noise = torch.randn(x0.shape, generator=self.gen)
+        t = torch.randint(0, self.schedule.train_steps, (B,), generator=self.gen)
+        x_t = self.schedule.noisy(self.sched, x0, noise, t)
+        text = self.text(b.prompts)
+        drop = (torch.rand(B, generator=self.gen) < self.cfg.text_dropout).float().view(-1, 1, 1)
+        pred = self.model(batches.model_input(x_t, b.cond), text * (1 - drop), t)
+        err = (pred - self.schedule.target(self.sched, x0, noise, t)).square()
+        per = err.unflatten(2, (3, -1)).mean(dim=(1, 3, 4, 5))            # [B, 3] per modality
+        seen = per.detach()
+        loss = (per * b.mask).sum() / b.mask.sum().clamp_min(1)
+        parts = {m: float((seen[:, k] * b.mask[:, k]).sum() / b.mask[:, k].sum().clamp_min(1))
+                 for k, m in enumerate(batches.MODALITIES)}
+        return loss, parts
+
+    def update(self, loss: torch.Tensor) -> float:
+        lr = self.cfg.lr * min(1.0, (self.step + 1) / max(1, self.cfg.warmup))
+        for g in self.opt.param_groups:
+            g["lr"] = lr
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        norm = torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.cfg.grad_clip)
+        self.opt.step()
+        with torch.no_grad():
+            for k, v in self.model.state_dict().items():
+                if v.dtype.is_floating_point:
+                    self.ema[k].mul_(self.cfg.ema).add_(v.detach(), alpha=1 - self.cfg.ema)
+                else:
+                    self.ema[k].copy_(v)
+        self.step += 1
+        return float(norm)
+
+    # -- checkpoints ---------------------------------------------------------------------------
+    def save(self) -> Path:
+        opt = self.opt.state_dict()
+        tensors = {"model": self.model.state_dict(), "ema": self.ema,
+                   "optimizer": _flatten_optimizer(opt), "rng": {"noise": self.gen.get_state()}}
+        state = {"step": self.step, "epoch": self.epoch, "batch_in_epoch": self.batch_in_epoch,
+                 "optimizer_meta": _optimizer_meta(opt)}
+        config = {"train": asdict(self.cfg), "model": self.model.config_dict(),
+                  "data": str(self.data), "codec": {"name": "pixel_unshuffle", "factor": 2}}
+        return save_checkpoint(self.out, self.step, tensors, config, state)
+
+    def restore(self, folder: Path) -> None:
+        tensors, config, state = load_checkpoint(folder, ("model", "ema", "optimizer", "rng"))
+        self.model.load_state_dict(tensors["model"])
+        self.ema = tensors["ema"]
+        self.opt.load_state_dict(_unflatten_optimizer(tensors["optimizer"], state["optimizer_meta"]))
+        self.gen.set_state(tensors["rng"]["noise"])
+        self.step, self.epoch, self.batch_in_epoch = state["step"], state["epoch"], state["batch_in_epoch"]
+
+
+def train(data: str, out: Path, cfg: TrainConfig, max_steps: int, resume: bool = False,
+          progress: bool = True) -> list[dict]:
+    """Train until `max_steps` optimizer steps in all (a checkpoint at the end); returns this
+    call's metric rows."""
+    from tqdm import tqdm
+
+    out = Path(out)
+    trainer = Trainer(data, out, cfg)
+    _check_run_folder(out, cfg, resume)
+    if resume and (ckpt := latest_checkpoint(out)) is not None:
+        trainer.restore(ckpt)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "train_config.json").write_text(json.dumps(asdict(cfg), indent=1, sort_keys=True))
+    rows, t0 = [], time.perf_counter()
+    bar = tqdm(total=max_steps, initial=trainer.step, unit="step", desc="train", disable=not progress)
+    with open(out / "metrics.jsonl", "a") as log:
+        for batch in trainer.batches():
+            if trainer.step >= max_steps:
+                break
+            loss, parts = trainer.loss(batch)
+            norm = trainer.update(loss)
+            row = {"step": trainer.step, "loss": float(loss), **parts, "grad_norm": norm,
+                   "seconds": round(time.perf_counter() - t0, 3)}
+            log.write(json.dumps(row) + "\n")
+            rows.append(row)
+            bar.update(1)
+            bar.set_postfix(loss=f"{float(loss):.4f}")
+            if trainer.step % cfg.checkpoint_every == 0 or trainer.step >= max_steps:
+                trainer.save()
+    bar.close()
+    return rows
+
+
+def _check_run_folder(out: Path, cfg: TrainConfig, resume: bool) -> None:
+    saved = out / "train_config.json"
+    if not saved.is_file():
+        return
+    if not resume:
+        raise InputError(f"{out}: holds a training run; pass --resume to continue it or choose another --out")
+    if json.loads(saved.read_text()) != json.loads(json.dumps(asdict(cfg))):
+        raise InputError(f"{out}: was trained with another configuration ({saved}); resume with the same")
+
+
+def _text_encoder(mcfg):
+    from .text import MiniLMText
+
+    if mcfg.text_dim != MiniLMText.dim:
+        raise InputError(f"text_dim {mcfg.text_dim}: the CPU presets' text encoder is MiniLM "
+                         f"({MiniLMText.dim}-d); T5 for the paper preset is not wired into training yet")
+    return MiniLMText(mcfg.max_text_tokens)
+
+
+def _flatten_optimizer(opt_state: dict) -> dict[str, torch.Tensor]:
+    out = {}
+    for pid, st in opt_state["state"].items():
+        for name, value in st.items():
+            if torch.is_tensor(value):
+                out[f"{pid}.{name}"] = value
+    return out
+
+
+def _optimizer_meta(opt_state: dict) -> dict:
+    scalars = {str(pid): {k: v for k, v in st.items() if not torch.is_tensor(v)}
+               for pid, st in opt_state["state"].items()}
+    return {"param_groups": opt_state["param_groups"], "scalars": scalars}
+
+
+def _unflatten_optimizer(tensors: dict[str, torch.Tensor], meta: dict) -> dict:
+    state: dict[int, dict] = {}
+    for key, value in tensors.items():
+        pid, name = key.split(".", 1)
+        state.setdefault(int(pid), {})[name] = value
+    for pid, scalars in meta["scalars"].items():
+        state.setdefault(int(pid), {}).update(scalars)
+    return {"state": state, "param_groups": meta["param_groups"]}
+
+
+# -- the `world-model train` verb (world_model/cli.py) ---------------------------------------------
+
+def add_arguments(p) -> None:
+    p.add_argument("data", help="dataset folder, manifest or shard (its train split is used)")
+    p.add_argument("--preset", default="tiny", choices=sorted(TRAIN_PRESETS), help="model and run preset")
+    p.add_argument("--out", required=True, type=Path, help="run folder (config, checkpoints, metrics)")
+    p.add_argument("--max-steps", type=int, required=True, help="stop after N optimizer steps in all")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--batch-size", type=int, help="clips per step (default: the preset's)")
+    p.add_argument("--seed", type=int, help="run seed (default 0)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args) -> int:
+    from dataclasses import replace
+
+    if args.max_steps < 1:
+        raise InputError(f"--max-steps must be at least 1, got {args.max_steps}")
+    cfg = TRAIN_PRESETS[args.preset]
+    overrides = {k: v for k, v in (("batch_size", args.batch_size), ("seed", args.seed)) if v is not None}
+    if overrides.get("batch_size", 1) < 1:
+        raise InputError(f"--batch-size must be at least 1, got {args.batch_size}")
+    rows = train(str(args.data), args.out, replace(cfg, **overrides), args.max_steps, args.resume,
+                 progress=not args.quiet)
+    last = rows[-1] if rows else {"step": args.max_steps, "loss": float("nan")}
+    print(f"trained to step {last['step']} (loss {last['loss']:.4g}); run in {args.out}")
+    return 0
