@@ -7,8 +7,14 @@ import torch
 
 from dataengine.errors import InputError
 from world_model.diffusion.codec import PixelUnshuffle
-from world_model.diffusion.modalities import (depth_to_image, image_to_normals, image_to_relative_depth,
-                                              image_to_rgb, normals_to_image, rgb_to_image)
+from world_model.diffusion.modalities import (
+    depth_to_image,
+    image_to_normals,
+    image_to_relative_depth,
+    image_to_rgb,
+    normals_to_image,
+    rgb_to_image,
+)
 
 
 def test_pixel_unshuffle_is_lossless_for_any_frame_count():
