@@ -76,11 +76,16 @@ def make_batch(batch: dict, codec, gen: torch.Generator | None = None, augment: 
         first_img = first_img + sigma * torch.randn(first_img.shape, generator=gen)
     first = encode(codec, first_img)
     cond = torch.zeros_like(z)
-    cond[:, :1] = first
+    cond[:, :1] = first * channel_mask(batch["mask"], z.shape[2] // 3)   # absent modalities: zero
     if augment:
         keep = (torch.rand(z.shape[0], generator=gen) >= 0.05).float().view(-1, 1, 1, 1, 1)
         cond = cond * keep
     return Batch(z, cond, encode(codec, imgs[:, :1]), batch["mask"], batch["prompts"])
+
+
+def channel_mask(mask: torch.Tensor, C: int) -> torch.Tensor:
+    """[B, 3] modality mask -> [B, 1, 3C, 1, 1], to multiply latents with."""
+    return mask.repeat_interleave(C, dim=1)[:, None, :, None, None]
 
 
 def model_input(x_t: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:

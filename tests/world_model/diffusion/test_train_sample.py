@@ -73,3 +73,36 @@ def test_train_cli_runs_and_rejects_bad_usage(built_dataset, tmp_path, capsys):
     assert "--max-steps must be at least 1" in capsys.readouterr().err
     assert main(["train", str(tmp_path / "nope"), "--out", str(tmp_path / "r"), "--max-steps", "1"]) == 2
     assert "nope" in capsys.readouterr().err
+
+
+def test_generate_writes_a_dataset_sample_deterministically(built_dataset, tmp_path):
+    import cv2
+    import numpy as np
+
+    from dataengine import open_dataset
+    from dataengine.verify import verify_dataset
+    from world_model.cli import main
+
+    train(str(built_dataset), tmp_path / "run", CFG, max_steps=1, progress=False)
+    cv2.imwrite(str(tmp_path / "first.png"), np.random.default_rng(0).integers(0, 255, (24, 32, 3), np.uint8))
+    args = ["generate", "--image", str(tmp_path / "first.png"), "--instruction", "push the ball",
+            "--run", str(tmp_path / "run"), "--steps", "3", "--seed", "5"]
+    assert main([*args, "--out", str(tmp_path / "g1")]) == 0
+    assert main([*args, "--out", str(tmp_path / "g2")]) == 0
+    assert verify_dataset(tmp_path / "g1").ok and (tmp_path / "g1" / "preview.mp4").stat().st_size > 0
+    a, b = (next(iter(open_dataset(tmp_path / g))) for g in ("g1", "g2"))
+    assert a["rgb"].shape == (5, 3, 16, 16) and a["depth_kind"] == "relative"
+    assert torch.equal(a["rgb"], b["rgb"]) and torch.equal(a["normal"], b["normal"])
+    assert "push the ball" in a["instruction"]
+
+
+def test_generate_names_bad_inputs(tmp_path, capsys):
+    from world_model.cli import main
+
+    assert main(["generate", "--image", str(tmp_path / "none.png"), "--instruction", "x", "--run",
+                 str(tmp_path), "--out", str(tmp_path / "o")]) == 2
+    assert "none.png: no such file" in capsys.readouterr().err
+    (tmp_path / "img.png").write_bytes(b"not an image")
+    assert main(["generate", "--image", str(tmp_path / "img.png"), "--instruction", "x", "--run",
+                 str(tmp_path), "--out", str(tmp_path / "o")]) == 2
+    assert "no checkpoint" in capsys.readouterr().err

@@ -1,0 +1,166 @@
+"""`world-model generate`: an RGB-DN video from a first frame and an instruction, with a trained run.
+
+    world-model generate --image first.png --instruction "open the drawer" --run RUN --out DIR
+                         [--depth D.npy] [--normal N.npy] [--embodiment franka_panda] [--seed S]
+                         [--frames F] [--steps N] [--no-guidance]
+
+DIR is a dataset folder (one sample: rgb, relative depth with 0 = near, normals in the OpenCV
+camera frame; `open_dataset`, `dataengine inspect` and `world-model reconstruct` take it as it is)
+plus DIR/preview.mp4, RGB | depth | normals side by side. The first frame's depth (metres, .npy
+[H, W]) and normals (.npy [H, W, 3], OpenCV camera frame) are optional: without them that
+conditioning is zero, as for the 5 % of training samples whose conditioning was dropped.
+The same run, inputs and seed give the same sample.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dataengine.errors import InputError
+
+from . import batches
+from . import modalities as M
+from .codec import PixelUnshuffle
+from .model import ModelConfig, RGBDNTransformer
+from .sample import Guidance, sample
+from .schedule import Schedule
+from .text import MiniLMText, prompt
+
+FOV_DEG = 60.0   # a single image carries no intrinsics: K is assumed (and said so in the sample)
+
+
+def load_run(run: Path, weights: str = "ema"):
+    """(model in eval mode, schedule, codec, text encoder, train config dict, checkpoint folder)."""
+    from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint
+
+    ckpt = latest_checkpoint(run)
+    if ckpt is None:
+        raise InputError(f"{run}: no checkpoint (train first: world-model train DATA --out {run} ...)")
+    tensors, config, _ = load_checkpoint(ckpt, (weights,))
+    mcfg = ModelConfig(**config["model"])
+    model = RGBDNTransformer(mcfg)
+    model.load_state_dict(tensors[weights])
+    train_cfg = config["train"]
+    return (model.eval(), Schedule(train_cfg["objective"]), PixelUnshuffle(config["codec"]["factor"]),
+            MiniLMText(mcfg.max_text_tokens), train_cfg, ckpt)
+
+
+def first_frame(image: Path, depth: Path | None, normal: Path | None, size: tuple[int, int]) -> dict:
+    """The loader-like item of the first frame, resized to the run's size."""
+    import cv2
+
+    H, W = size
+    bgr = cv2.imread(str(image), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise InputError(f"{image}: not a readable image")
+    rgb = cv2.resize(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), (W, H), interpolation=cv2.INTER_AREA)
+    item = {"rgb": torch.from_numpy(rgb).permute(2, 0, 1)[None], "instruction": "", "embodiment": "",
+            "key": image.stem, "depth_kind": "metric"}
+    if depth is not None:
+        d = _load_npy(depth, 2)
+        d = cv2.resize(d.astype(np.float32), (W, H), interpolation=cv2.INTER_NEAREST)
+        item["depth"] = torch.from_numpy(d)[None, None]
+    if normal is not None:
+        n = cv2.resize(_load_npy(normal, 3).astype(np.float32), (W, H), interpolation=cv2.INTER_NEAREST)
+        item["normal"] = torch.from_numpy(n).permute(2, 0, 1)[None]
+    return item
+
+
+def _load_npy(path: Path, ndim: int) -> np.ndarray:
+    try:
+        arr = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path}: not a readable .npy file ({exc})") from None
+    if arr.ndim != ndim or (ndim == 3 and arr.shape[-1] != 3) or not np.isfinite(arr).all():
+        raise InputError(f"{path}: expected a finite {'[H, W]' if ndim == 2 else '[H, W, 3]'} array, "
+                         f"got {list(arr.shape)}")
+    return arr
+
+
+def generate(run: Path, image: Path, instruction: str, out: Path, embodiment: str = "franka_panda",
+             depth: Path | None = None, normal: Path | None = None, seed: int = 0,
+             frames: int | None = None, steps: int | None = None, guidance: Guidance = Guidance()) -> Path:
+    model, schedule, codec, text_encoder, cfg, ckpt = load_run(run)
+    H, W, F = cfg["height"], cfg["width"], frames or cfg["frames"]
+    item = first_frame(image, depth, normal, (H, W))
+    item.update(instruction=instruction, embodiment=embodiment)
+    b = batches.make_batch(batches.collate([item]), codec)
+    text = text_encoder([prompt(instruction, embodiment)])
+    z = sample(model, schedule, b.cond[:, :1], F, text, seed=seed, steps=steps, guidance=guidance)
+    video = batches.decode(codec, z)[0]                                     # [F, 9, H, W]
+    episode = _episode(video, instruction, embodiment, image.stem, H, W)
+    description = {"model": "tesseract_rgbdn", "run": str(run), "checkpoint": ckpt.name, "seed": seed,
+                   "prompt": prompt(instruction, embodiment), "image": image.name,
+                   "given": {"depth": depth is not None, "normal": normal is not None}}
+    from dataengine.episode_writer import write_episodes
+
+    out = write_episodes([episode], out, "generated", seed=seed, description=description)
+    _preview(out / "preview.mp4", episode.cameras[0])
+    (out / "generation.json").write_text(json.dumps(description, indent=1, sort_keys=True))
+    return out
+
+
+def _episode(video: torch.Tensor, instruction: str, embodiment: str, name: str, H: int, W: int):
+    from dataengine.episode import CameraClip, Episode
+    from dataengine.geometry import intrinsics_from_fov
+
+    rgb = M.image_to_rgb(video[None, :, :3])[0].permute(0, 2, 3, 1).numpy()
+    rel = M.image_to_relative_depth(video[None, :, 3:6])[0, :, 0].numpy().astype(np.float32)
+    normal = M.image_to_normals(video[None, :, 6:9])[0].permute(0, 2, 3, 1).numpy().astype(np.float32)
+    T = rgb.shape[0]
+    cam = CameraClip("generated", rgb, intrinsics_from_fov(W, H, FOV_DEG), np.tile(np.eye(4), (T, 1, 1)),
+                     depth=rel, depth_kind="relative", normal=normal, valid=np.ones(rel.shape, bool),
+                     provenance={"rgb": {"name": "tesseract_rgbdn"}, "depth": {"name": "tesseract_rgbdn"},
+                                 "normal": {"name": "tesseract_rgbdn"}})
+    safe = "".join(c if c.isalnum() or c in "-_" else "-" for c in name)[:40] or "image"
+    return Episode(f"gen-{safe}", "generated", 0, 8.0, instruction, embodiment, [cam],
+                   extra={"intrinsics": f"assumed: vertical fov_deg={FOV_DEG}"})
+
+
+def _preview(path: Path, cam) -> None:
+    """RGB | depth (near bright) | normals, side by side (mp4v: OpenCV's own encoder)."""
+    import cv2
+
+    from dataengine.colour import normals_to_rgb
+
+    T, H, W = cam.rgb.shape[:3]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 8.0, (3 * W, H))
+    for t in range(T):
+        grey = np.repeat(((1 - cam.depth[t]) * 255).astype(np.uint8)[..., None], 3, axis=2)
+        frame = np.concatenate([cam.rgb[t], grey, normals_to_rgb(cam.normal[t])], axis=1)
+        writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+    writer.release()
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--image", required=True, type=Path, help="the first frame (PNG/JPEG)")
+    p.add_argument("--instruction", required=True, help="what the robot should do")
+    p.add_argument("--run", required=True, type=Path, help="a training run folder (world-model train)")
+    p.add_argument("--out", required=True, type=Path, help="output dataset folder")
+    p.add_argument("--embodiment", default="franka_panda", help="robot (the prompt's robot name)")
+    p.add_argument("--depth", type=Path, help="first frame's depth, .npy [H, W] metres")
+    p.add_argument("--normal", type=Path, help="first frame's normals, .npy [H, W, 3], OpenCV camera frame")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--frames", type=int, help="frames to generate (default: the run's)")
+    p.add_argument("--steps", type=int, help="sampling steps (default 50)")
+    p.add_argument("--no-guidance", action="store_true", help="one pass per step (s_text = s_image = 1)")
+
+
+def run(args) -> int:
+    for name in ("image", "depth", "normal"):
+        path = getattr(args, name)
+        if path is not None and not path.is_file():
+            raise InputError(f"--{name} {path}: no such file")
+    for name in ("frames", "steps"):
+        if getattr(args, name) is not None and getattr(args, name) < 1:
+            raise InputError(f"--{name} must be at least 1")
+    guidance = Guidance(1.0, 1.0) if args.no_guidance else Guidance()
+    out = generate(args.run, args.image, args.instruction, args.out, args.embodiment, args.depth,
+                   args.normal, args.seed, args.frames, args.steps, guidance)
+    print(f"wrote {out} (one sample) and {out / 'preview.mp4'}")
+    return 0
