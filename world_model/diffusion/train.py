@@ -165,9 +165,9 @@ class Trainer:
 
 
 def train(data: str, out: Path, cfg: TrainConfig, max_steps: int, resume: bool = False,
-          progress: bool = True) -> list[dict]:
-    """Train until `max_steps` optimizer steps in all (a checkpoint at the end); returns this
-    call's metric rows."""
+          progress: bool = True, max_seconds: float | None = None) -> list[dict]:
+    """Train until `max_steps` optimizer steps in all, or `max_seconds` of this call (a checkpoint
+    at the end either way); returns this call's metric rows."""
     from tqdm import tqdm
 
     out = Path(out)
@@ -185,14 +185,17 @@ def train(data: str, out: Path, cfg: TrainConfig, max_steps: int, resume: bool =
                 break
             loss, parts = trainer.loss(batch)
             norm = trainer.update(loss)
-            row = {"step": trainer.step, "loss": float(loss), **parts, "grad_norm": norm,
+            row = {"step": trainer.step, "loss": float(loss.detach()), **parts, "grad_norm": norm,
                    "seconds": round(time.perf_counter() - t0, 3)}
             log.write(json.dumps(row) + "\n")
             rows.append(row)
             bar.update(1)
-            bar.set_postfix(loss=f"{float(loss):.4f}")
-            if trainer.step % cfg.checkpoint_every == 0 or trainer.step >= max_steps:
+            bar.set_postfix(loss=f"{row['loss']:.4f}")
+            out_of_time = max_seconds is not None and time.perf_counter() - t0 >= max_seconds
+            if trainer.step % cfg.checkpoint_every == 0 or trainer.step >= max_steps or out_of_time:
                 trainer.save()
+            if out_of_time:
+                break
     bar.close()
     return rows
 

@@ -1,0 +1,136 @@
+"""The RGB-DN world model on this machine: step time and memory per preset, sampling time per
+clip, and the `tiny` preset trained for a fixed wall-clock budget against copying the first frame
+(the strongest simple baseline) on the pixels that move, on training clips and held-out clips, in
+the same run.
+
+    python benchmarks/world_model.py [--data data/quickstart] [--minutes 10] [--clips 8] [--json out.json]
+
+The data is a built dataset (default: the quickstart recipe, built here if missing) with train and
+val splits. Training uses the train split only; "held-out" is the val split.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from world_model.diffusion import evaluate as E  # noqa: E402
+from world_model.diffusion.generate import load_run  # noqa: E402
+from world_model.diffusion.model import RGBDNTransformer, get_preset  # noqa: E402
+from world_model.diffusion.sample import Guidance  # noqa: E402
+from world_model.diffusion.train import TRAIN_PRESETS, train  # noqa: E402
+
+
+def step_timing(preset: str, steps: int = 3) -> dict:
+    """Forward + backward + AdamW on a batch of the preset's shape (random latents)."""
+    cfg = TRAIN_PRESETS[preset]
+    m = get_preset(preset)
+    torch.manual_seed(0)
+    model = RGBDNTransformer(m)
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    F, h, w = cfg.frames, cfg.height // 2, cfg.width // 2
+    x = torch.randn(cfg.batch_size, F, 6 * m.latent_channels, h, w)
+    text = torch.randn(cfg.batch_size, m.max_text_tokens, m.text_dim)
+    t = torch.randint(0, 1000, (cfg.batch_size,))
+    times = []
+    for i in range(steps + 1):
+        t0 = time.perf_counter()
+        loss = model(x, text, t).square().mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if i:                                   # the first step pays one-off allocations
+            times.append(time.perf_counter() - t0)
+    return {"preset": preset, "params_M": round(sum(p.numel() for p in model.parameters()) / 1e6, 2),
+            "batch": cfg.batch_size, "frames": F, "size": f"{cfg.height}x{cfg.width}",
+            "step_s": round(float(np.median(times)), 3),
+            "clips_per_s": round(cfg.batch_size / float(np.median(times)), 2),
+            "peak_rss_GB": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20, 2)}
+
+
+def evaluate(run: Path, data: str, split: str, clips: int, steps: int) -> dict:
+    from dataengine import open_dataset
+
+    model, schedule, codec, text, cfg, _ = load_run(run)
+    ds = open_dataset(data, split=split, modalities=["rgb", "depth", "normal"], num_frames=cfg["frames"],
+                      resize=(cfg["height"], cfg["width"]))
+    rows, t_sample = [], []
+    for i, item in enumerate(ds):
+        if i >= clips:
+            break
+        mask = E.moving_mask(item)
+        t0 = time.perf_counter()
+        pred = E.predict(model, schedule, codec, text, item, seed=i, steps=steps, guidance=Guidance())
+        t_sample.append(time.perf_counter() - t0)
+        rows.append({"key": item["key"], "model": E.score(pred, item, mask),
+                     "copy_first_frame": E.score(E.copy_first_frame(item), item, mask)})
+    mean = lambda who, m: float(np.nanmean([r[who][m] for r in rows])) if rows else float("nan")  # noqa: E731
+    summary = {who: {m: round(mean(who, m), 4) for m in ("psnr", "abs_rel", "normal_deg")}
+               for who in ("model", "copy_first_frame")}
+    return {"split": split, "clips": len(rows), "sampling_s_per_clip": round(float(np.mean(t_sample)), 2),
+            "sampling_steps": steps, **summary, "per_clip": rows}
+
+
+def ensure_data(path: Path) -> str:
+    if (path / "manifest.json").is_file():
+        return str(path)
+    from dataengine.build import build
+    from dataengine.recipe import load_recipe
+
+    build(load_recipe(ROOT / "recipes" / "quickstart.yaml"), path, progress=False)
+    return str(path)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", type=Path, default=ROOT / "data" / "quickstart")
+    ap.add_argument("--minutes", type=float, default=10.0, help="training wall-clock budget")
+    ap.add_argument("--clips", type=int, default=8, help="clips evaluated per split")
+    ap.add_argument("--sample-steps", type=int, default=25)
+    ap.add_argument("--presets", nargs="+", default=["tiny", "small"])
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    timing = [step_timing(p) for p in args.presets]
+    print("| preset | params (M) | batch x frames x size | step (s) | clips/s | peak RSS (GB) |")
+    print("|---|---|---|---|---|---|")
+    for r in timing:
+        print(f"| {r['preset']} | {r['params_M']} | {r['batch']} x {r['frames']} x {r['size']} | "
+              f"{r['step_s']} | {r['clips_per_s']} | {r['peak_rss_GB']} |")
+    data = ensure_data(args.data)
+    with tempfile.TemporaryDirectory() as tmp:
+        run = Path(tmp) / "tiny"
+        t0 = time.perf_counter()
+        rows = train(data, run, TRAIN_PRESETS["tiny"], max_steps=10**9, progress=False,
+                     max_seconds=args.minutes * 60)
+        trained = {"steps": len(rows), "minutes": round((time.perf_counter() - t0) / 60, 2),
+                   "first_loss": round(rows[0]["loss"], 4), "last_loss": round(float(np.mean(
+                       [r["loss"] for r in rows[-20:]])), 4)}
+        results = [evaluate(run, data, split, args.clips, args.sample_steps) for split in ("train", "val")]
+    print(f"\ntiny preset trained {trained['steps']} steps in {trained['minutes']} min "
+          f"(loss {trained['first_loss']} -> {trained['last_loss']}, mean of the last 20)\n")
+    print("| split | clips | who | PSNR moving px (dB) | depth AbsRel moving px | normal mean angle (deg) | sampling s/clip |")
+    print("|---|---|---|---|---|---|---|")
+    for r in results:
+        for who in ("model", "copy_first_frame"):
+            s = r[who]
+            print(f"| {r['split']} | {r['clips']} | {who} | {s['psnr']:.2f} | {s['abs_rel']:.4f} | "
+                  f"{s['normal_deg']:.2f} | {r['sampling_s_per_clip'] if who == 'model' else '-'} |")
+    if args.json:
+        args.json.write_text(json.dumps({"timing": timing, "training": trained, "evaluation": results},
+                                        indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,96 @@
+"""Predicting dataset clips from their first frame, and scoring predictions against the clip on the
+pixels that move (where copying the first frame, the strongest simple baseline, is wrong).
+
+Both a model and the copy-first-frame baseline go through the same conversions: predicted depth is
+relative (0 = near) and is aligned to the clip's metric depth by one least-squares scale and shift
+per clip before AbsRel; normals are compared as angles. Moving pixels: frames 1.. where the true
+RGB differs from the first frame by more than MOVING_RGB grey levels (mean over channels) or the
+true depth by more than MOVING_DEPTH_M.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from world_model.reconstruct import metrics as R
+
+from . import batches
+from . import modalities as M
+from .sample import Guidance, sample
+from .text import prompt
+
+MOVING_RGB = 10.0
+MOVING_DEPTH_M = 0.01
+
+
+def predict(model, schedule, codec, text_encoder, item: dict, seed: int = 0, steps: int | None = None,
+            guidance: Guidance = Guidance()) -> dict[str, np.ndarray]:
+    """The model's RGB, relative depth and normals [T, H, W(, C)] for a loader item's clip."""
+    b = batches.make_batch(batches.collate([item]), codec)
+    text = text_encoder([prompt(item["instruction"], item["embodiment"])])
+    z = sample(model, schedule, b.cond[:, :1], item["rgb"].shape[0], text, seed=seed, steps=steps,
+               guidance=guidance)
+    return _arrays(batches.decode(codec, z))
+
+
+def copy_first_frame(item: dict) -> dict[str, np.ndarray]:
+    """The baseline: the clip's first frame (RGB, depth, normals) for every frame, in the model's
+    conventions (so it meets the same conversions as a prediction)."""
+    b = batches.collate([item])
+    imgs = batches.images(b)[:, :1].expand(-1, item["rgb"].shape[0], -1, -1, -1)
+    return _arrays(imgs)
+
+
+def _arrays(video: torch.Tensor) -> dict[str, np.ndarray]:
+    v = video[:1]
+    return {"rgb": M.image_to_rgb(v[:, :, :3])[0].permute(0, 2, 3, 1).numpy(),
+            "depth": M.image_to_relative_depth(v[:, :, 3:6])[0, :, 0].numpy().astype(np.float64),
+            "normal": M.image_to_normals(v[:, :, 6:9])[0].permute(0, 2, 3, 1).numpy()}
+
+
+def moving_mask(item: dict) -> np.ndarray:
+    """[T, H, W] bool: pixels of frames 1.. that change from the first frame."""
+    rgb = item["rgb"].permute(0, 2, 3, 1).numpy().astype(np.float32)
+    moving = np.abs(rgb - rgb[:1]).mean(axis=-1) > MOVING_RGB
+    if "depth" in item:
+        d = item["depth"][:, 0].numpy()
+        moving |= (np.abs(d - d[:1]) > MOVING_DEPTH_M) & (d > 0) & (d[:1] > 0)
+    moving[0] = False
+    return moving
+
+
+def score(pred: dict[str, np.ndarray], item: dict, mask: np.ndarray) -> dict[str, float]:
+    """PSNR (RGB), AbsRel after per-clip scale-shift alignment (depth), mean angle (normals) on
+    `mask`; NaN where the clip lacks the modality or the mask is empty."""
+    out = {"moving_px": int(mask.sum())}
+    gt_rgb = item["rgb"].permute(0, 2, 3, 1).numpy().astype(np.float64)
+    err = (pred["rgb"].astype(np.float64) - gt_rgb)[mask]
+    out["psnr"] = psnr(err) if err.size else float("nan")
+    out["abs_rel"] = _abs_rel(pred["depth"], item, mask)
+    out["normal_deg"] = _normal_deg(pred["normal"], item, mask)
+    return out
+
+
+def psnr(err: np.ndarray, peak: float = 255.0) -> float:
+    """PSNR in dB of errors in grey levels (identical inputs: capped at 120 dB, not infinite)."""
+    return float(10 * np.log10(peak ** 2 / max(float(np.mean(err ** 2)), peak ** 2 * 1e-12)))
+
+
+def _abs_rel(pred_depth: np.ndarray, item: dict, mask: np.ndarray) -> float:
+    if "depth" not in item or item.get("depth_kind", "metric") != "metric":
+        return float("nan")
+    gt = item["depth"][:, 0].numpy().astype(np.float64)
+    ok = mask & (gt > 0)
+    if ok.sum() < 2:
+        return float("nan")
+    s, t = R.align_scale_shift(pred_depth, gt, ok)
+    return float(np.mean(np.abs(s * pred_depth[ok] + t - gt[ok]) / gt[ok]))
+
+
+def _normal_deg(pred_normal: np.ndarray, item: dict, mask: np.ndarray) -> float:
+    if "normal" not in item:
+        return float("nan")
+    gt = item["normal"].permute(0, 2, 3, 1).numpy()
+    err = R.normal_angular_errors(pred_normal, gt, mask)
+    return float(err.mean()) if err.size else float("nan")
