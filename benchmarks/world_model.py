@@ -119,7 +119,8 @@ def main() -> int:
         results = [evaluate(run, data, split, args.clips, args.sample_steps) for split in ("train", "val")]
     print(f"\ntiny preset trained {trained['steps']} steps in {trained['minutes']} min "
           f"(loss {trained['first_loss']} -> {trained['last_loss']}, mean of the last 20)\n")
-    print("| split | clips | who | PSNR moving px (dB) | depth AbsRel moving px | normal mean angle (deg) | sampling s/clip |")
+    print("| split | clips | who | PSNR moving px (dB) | depth AbsRel moving px | normal mean angle (deg) "
+          "| sampling s/clip |")
     print("|---|---|---|---|---|---|---|")
     for r in results:
         for who in ("model", "copy_first_frame"):
