@@ -74,6 +74,12 @@ class Trainer:
         self.text = _text_encoder(mcfg)
         self.gen = torch.Generator().manual_seed(cfg.seed)
         self.step, self.epoch, self.batch_in_epoch = 0, 0, 0
+        self.rank, self.world = _init_distributed()
+        self.net = self.model
+        if self.world > 1:   # gradients averaged over ranks; every rank holds the same weights
+            from torch.nn.parallel import DistributedDataParallel
+
+            self.net = DistributedDataParallel(self.model)
 
     def _codec(self):
         if self.cfg.preset == "paper":
@@ -85,9 +91,11 @@ class Trainer:
     def dataset(self):
         from dataengine import open_dataset
 
+        # rank 0 of 1 on every rank: each rank reads the global batch and trains on its slice, so a
+        # run's samples, noise and losses do not depend on the number of ranks (batches.py).
         return open_dataset(self.data, split="train", modalities=list(batches.MODALITIES),
                             num_frames=self.cfg.frames, resize=(self.cfg.height, self.cfg.width),
-                            shuffle=True, seed=self.cfg.seed)
+                            shuffle=True, seed=self.cfg.seed, rank=0, world_size=1)
 
     def batches(self):
         """(epoch, index in epoch, collated batch) forever, resuming at the saved position."""
@@ -109,23 +117,35 @@ class Trainer:
             self.epoch, self.batch_in_epoch = self.epoch + 1, 0
 
     # -- one step ------------------------------------------------------------------------------
-    def loss(self, batch: dict) -> tuple[torch.Tensor, dict]:
+    def loss(self, batch: dict) -> tuple[torch.Tensor, float, dict]:
+        """(this rank's loss to back-propagate, the global batch's loss, its parts per modality).
+
+        Every rank prepares the whole global batch with the same generator (so the noise, timesteps
+        and dropouts of a sample do not depend on the number of ranks) and runs the model on its
+        slice; the loss is scaled so that DDP's gradient average is the global batch's gradient."""
         b = batches.make_batch(batch, self.codec, self.gen, augment=True)
         B = b.z.shape[0]
         x0 = b.z - b.first if self.schedule.residual else b.z
         noise = torch.randn(x0.shape, generator=self.gen)
         t = torch.randint(0, self.schedule.train_steps, (B,), generator=self.gen)
         x_t = self.schedule.noisy(self.sched, x0, noise, t)
-        text = self.text(b.prompts)
         drop = (torch.rand(B, generator=self.gen) < self.cfg.text_dropout).float().view(-1, 1, 1)
-        pred = self.model(batches.model_input(x_t, b.cond), text * (1 - drop), t)
-        err = (pred - self.schedule.target(self.sched, x0, noise, t)).square()
-        per = err.unflatten(2, (3, -1)).mean(dim=(1, 3, 4, 5))            # [B, 3] per modality
-        seen = per.detach()
-        loss = (per * b.mask).sum() / b.mask.sum().clamp_min(1)
-        parts = {m: float((seen[:, k] * b.mask[:, k]).sum() / b.mask[:, k].sum().clamp_min(1))
-                 for k, m in enumerate(batches.MODALITIES)}
-        return loss, parts
+        target = self.schedule.target(self.sched, x0, noise, t)
+        s = self._slice(B)
+        text = self.text(b.prompts[s]) * (1 - drop[s])
+        pred = self.net(batches.model_input(x_t[s], b.cond[s]), text, t[s])
+        per = (pred - target[s]).square().unflatten(2, (3, -1)).mean(dim=(1, 3, 4, 5))   # [b, 3]
+        total = b.mask.sum().clamp_min(1)                                            # global
+        loss = self.world * (per * b.mask[s]).sum() / total
+        sums = _sum_over_ranks((per.detach() * b.mask[s]).sum(dim=0), self.world)   # [3], global
+        parts = {m: float(sums[k] / b.mask[:, k].sum().clamp_min(1)) for k, m in enumerate(batches.MODALITIES)}
+        return loss, float(sums.sum() / total), parts
+
+    def _slice(self, B: int) -> slice:
+        if B % self.world:
+            raise InputError(f"batch size {B} is not divisible by the {self.world} ranks")
+        n = B // self.world
+        return slice(self.rank * n, (self.rank + 1) * n)
 
     def update(self, loss: torch.Tensor) -> float:
         lr = self.cfg.lr * min(1.0, (self.step + 1) / max(1, self.cfg.warmup))
@@ -172,32 +192,70 @@ def train(data: str, out: Path, cfg: TrainConfig, max_steps: int, resume: bool =
 
     out = Path(out)
     trainer = Trainer(data, out, cfg)
-    _check_run_folder(out, cfg, resume)
+    lead = trainer.rank == 0                 # only rank 0 writes the run folder
+    if lead:
+        _check_run_folder(out, cfg, resume)
     if resume and (ckpt := latest_checkpoint(out)) is not None:
         trainer.restore(ckpt)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "train_config.json").write_text(json.dumps(asdict(cfg), indent=1, sort_keys=True))
+    if lead:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "train_config.json").write_text(json.dumps(asdict(cfg), indent=1, sort_keys=True))
     rows, t0 = [], time.perf_counter()
-    bar = tqdm(total=max_steps, initial=trainer.step, unit="step", desc="train", disable=not progress)
-    with open(out / "metrics.jsonl", "a") as log:
+    bar = tqdm(total=max_steps, initial=trainer.step, unit="step", desc="train", disable=not (progress and lead))
+    log = open(out / "metrics.jsonl", "a") if lead else None
+    try:
         for batch in trainer.batches():
             if trainer.step >= max_steps:
                 break
-            loss, parts = trainer.loss(batch)
+            loss, value, parts = trainer.loss(batch)
             norm = trainer.update(loss)
-            row = {"step": trainer.step, "loss": float(loss.detach()), **parts, "grad_norm": norm,
+            row = {"step": trainer.step, "loss": value, **parts, "grad_norm": norm,
                    "seconds": round(time.perf_counter() - t0, 3)}
-            log.write(json.dumps(row) + "\n")
             rows.append(row)
             bar.update(1)
-            bar.set_postfix(loss=f"{row['loss']:.4f}")
-            out_of_time = max_seconds is not None and time.perf_counter() - t0 >= max_seconds
-            if trainer.step % cfg.checkpoint_every == 0 or trainer.step >= max_steps or out_of_time:
-                trainer.save()
+            bar.set_postfix(loss=f"{value:.4f}")
+            # every rank stops at the same step: rank 0's clock decides
+            out_of_time = _any_rank(max_seconds is not None and time.perf_counter() - t0 >= max_seconds,
+                                    trainer.world)
+            if lead:
+                log.write(json.dumps(row) + "\n")
+                if trainer.step % cfg.checkpoint_every == 0 or trainer.step >= max_steps or out_of_time:
+                    log.flush()
+                    trainer.save()
             if out_of_time:
                 break
-    bar.close()
+    finally:
+        bar.close()
+        if log is not None:
+            log.close()
     return rows
+
+
+def _init_distributed() -> tuple[int, int]:
+    """(rank, world size): from torchrun's environment (gloo on CPU, nccl on CUDA), else (0, 1)."""
+    import os
+
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return 0, 1
+    import torch.distributed as dist
+
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return dist.get_rank(), dist.get_world_size()
+
+
+def _sum_over_ranks(x: torch.Tensor, world: int) -> torch.Tensor:
+    if world > 1:
+        import torch.distributed as dist
+
+        x = x.clone()
+        dist.all_reduce(x)
+    return x
+
+
+def _any_rank(flag: bool, world: int) -> bool:
+    return bool(_sum_over_ranks(torch.tensor([float(flag)]), world)[0] > 0)
 
 
 def _check_run_folder(out: Path, cfg: TrainConfig, resume: bool) -> None:
@@ -269,5 +327,8 @@ def run(args) -> int:
     rows = train(str(args.data), args.out, replace(cfg, **overrides), args.max_steps, args.resume,
                  progress=not args.quiet)
     last = rows[-1] if rows else {"step": args.max_steps, "loss": float("nan")}
-    print(f"trained to step {last['step']} (loss {last['loss']:.4g}); run in {args.out}")
+    import os
+
+    if os.environ.get("RANK", "0") == "0":
+        print(f"trained to step {last['step']} (loss {last['loss']:.4g}); run in {args.out}")
     return 0

@@ -106,3 +106,27 @@ def test_generate_names_bad_inputs(tmp_path, capsys):
     assert main(["generate", "--image", str(tmp_path / "img.png"), "--instruction", "x", "--run",
                  str(tmp_path), "--out", str(tmp_path / "o")]) == 2
     assert "no checkpoint" in capsys.readouterr().err
+
+
+def test_two_torchrun_processes_match_one_process(built_dataset, tmp_path):
+    """Real torchrun with 2 gloo ranks (127.0.0.1): the same losses as one process with the same
+    global batch (every rank prepares the global batch, trains on its half; DDP averages)."""
+    import socket
+    import subprocess
+    import sys
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    common = ["train", str(built_dataset), "--max-steps", "3", "--batch-size", "4", "--quiet"]
+    one = subprocess.run([sys.executable, "-m", "world_model.cli", *common, "--out", str(tmp_path / "one")],
+                         capture_output=True, text=True, timeout=300)
+    two = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2",
+                          "--master_addr", "127.0.0.1", "--master_port", str(port), "-m", "world_model.cli",
+                          *common, "--out", str(tmp_path / "two")], capture_output=True, text=True, timeout=300)
+    assert one.returncode == 0, one.stderr[-2000:]
+    assert two.returncode == 0, two.stderr[-2000:]
+    losses = [[json.loads(line)["loss"] for line in (tmp_path / d / "metrics.jsonl").read_text().splitlines()]
+              for d in ("one", "two")]
+    assert len(losses[0]) == 3 and losses[0] == pytest.approx(losses[1], rel=1e-5)
+    assert two.stdout.count("trained to step 3") == 1        # rank 0 alone reports and writes
