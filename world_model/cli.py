@@ -6,6 +6,7 @@ problems, 2 bad usage or bad input.
     world-model reconstruct DATASET_OR_TAR --out DIR ...   (world_model/reconstruct/run.py)
     world-model train DATA --preset tiny --out RUN --max-steps N [--resume]   (diffusion/train.py)
     world-model generate --image PNG --instruction TEXT --run RUN --out DIR    (diffusion/generate.py)
+    world-model sample RUN DATA --out DIR [--keys K ...] [--seeds S ...]     (diffusion/sample_clips.py)
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ VERBS = {
                     "refine depth and build 4D point clouds from RGB-DN clips"),
     "train": ("world_model.diffusion.train", "train the RGB-DN video diffusion world model on shards"),
     "generate": ("world_model.diffusion.generate", "an RGB-DN video from a first frame and an instruction"),
+    "sample": ("world_model.diffusion.sample_clips", "predicted futures of dataset clips, as a dataset"),
 }
 
 

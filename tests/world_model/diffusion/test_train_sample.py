@@ -130,3 +130,21 @@ def test_two_torchrun_processes_match_one_process(built_dataset, tmp_path):
               for d in ("one", "two")]
     assert len(losses[0]) == 3 and losses[0] == pytest.approx(losses[1], rel=1e-5)
     assert two.stdout.count("trained to step 3") == 1        # rank 0 alone reports and writes
+
+
+def test_sample_clips_writes_one_sample_per_clip_and_seed(built_dataset, tmp_path, capsys):
+    from dataengine import open_dataset
+    from dataengine.verify import verify_dataset
+    from world_model.cli import main
+
+    train(str(built_dataset), tmp_path / "run", CFG, max_steps=1, progress=False)
+    args = ["sample", str(tmp_path / "run"), str(built_dataset), "--samples", "2", "--seeds", "0", "1",
+            "--steps", "2", "--no-guidance"]
+    assert main([*args, "--out", str(tmp_path / "s")]) == 0
+    assert verify_dataset(tmp_path / "s").ok
+    items = list(open_dataset(tmp_path / "s"))
+    assert len(items) == 4 and items[0]["key"].endswith("-s0_front") and items[1]["key"].endswith("-s1_front")
+    assert items[0]["K"].shape == (3, 3) and items[0]["depth_kind"] == "relative"
+    assert main(["sample", str(tmp_path / "run"), str(built_dataset), "--keys", "nope", "--out",
+                 str(tmp_path / "x")]) == 2
+    assert "nope" in capsys.readouterr().err

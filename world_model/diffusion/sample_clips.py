@@ -1,0 +1,85 @@
+"""`world-model sample`: predicted futures of dataset clips, from each clip's first frame (RGB,
+depth and normals where stored), instruction and robot, written as a dataset folder (one sample per
+clip and seed; key `<clip key>-s<seed>`), for evaluation and inspection.
+
+    world-model sample RUN DATA --out DIR [--keys K ...] [--samples N] [--split val] [--seeds 0 1]
+
+The samples carry the clip's intrinsics (resized with the run's frames) and its first camera pose
+for every frame (the model predicts images, not camera motion); depth is relative (0 = near).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from dataengine.errors import InputError
+
+from .evaluate import predict
+from .generate import load_run
+from .sample import Guidance
+
+
+def sample_clips(run: Path, data: str, out: Path, keys=None, samples: int | None = None,
+                 split: str | None = None, seeds=(0,), steps: int | None = None,
+                 guidance: Guidance = Guidance()) -> Path:
+    from dataengine import open_dataset
+    from dataengine.episode_writer import write_episodes
+
+    model, schedule, codec, text, cfg, ckpt = load_run(run)
+    ds = open_dataset(data, split=split, modalities=["rgb", "depth", "normal"], num_frames=cfg["frames"],
+                      resize=(cfg["height"], cfg["width"]))
+    episodes, wanted = [], set(keys or ())
+    for item in ds:
+        if wanted and item["key"] not in wanted:
+            continue
+        for seed in seeds:
+            pred = predict(model, schedule, codec, text, item, seed=seed, steps=steps, guidance=guidance)
+            episodes.append(_episode(item, pred, seed))
+        if samples is not None and len(episodes) >= samples * len(seeds):
+            break
+    missing = wanted - {e.extra["clip"] for e in episodes}
+    if missing:
+        raise InputError(f"{data}: no clip with key(s) {', '.join(sorted(missing))}")
+    if not episodes:
+        raise InputError(f"{data}: no clips to sample")
+    return write_episodes(episodes, out, "sampled", description={
+        "model": "tesseract_rgbdn", "run": str(run), "checkpoint": ckpt.name, "data": str(data),
+        "seeds": list(seeds)})
+
+
+def _episode(item: dict, pred: dict, seed: int):
+    from dataengine.episode import CameraClip, Episode
+
+    T = pred["rgb"].shape[0]
+    pose = np.repeat(item["T_world_cam"][:1].numpy().astype(np.float64), T, axis=0)
+    cam = CameraClip(str(item["camera"]), pred["rgb"], item["K"].numpy().astype(np.float64), pose,
+                     depth=pred["depth"].astype(np.float32), depth_kind="relative",
+                     normal=pred["normal"].astype(np.float32), valid=np.ones(pred["depth"].shape, bool),
+                     provenance={m: {"name": "tesseract_rgbdn"} for m in ("rgb", "depth", "normal")})
+    safe = "".join(c if c.isalnum() or c in "-_" else "-" for c in str(item["key"]))
+    return Episode(f"{safe}-s{seed}", "sampled", seed, float(item["fps"]) or 8.0, str(item["instruction"]),
+                   str(item["embodiment"]), [cam], extra={"clip": str(item["key"]), "seed": seed})
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run", type=Path, help="a training run folder (world-model train)")
+    p.add_argument("data", help="dataset folder, manifest or shard")
+    p.add_argument("--out", required=True, type=Path, help="output dataset folder")
+    p.add_argument("--keys", nargs="+", help="only these clips")
+    p.add_argument("--samples", type=int, help="at most N clips")
+    p.add_argument("--split", help="only this split (e.g. val)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0], help="one sample per clip and seed")
+    p.add_argument("--steps", type=int, help="sampling steps (default 50)")
+    p.add_argument("--no-guidance", action="store_true")
+
+
+def run(args) -> int:
+    if args.samples is not None and args.samples < 1:
+        raise InputError(f"--samples must be at least 1, got {args.samples}")
+    out = sample_clips(args.run, args.data, args.out, args.keys, args.samples, args.split, args.seeds,
+                       args.steps, Guidance(1.0, 1.0) if args.no_guidance else Guidance())
+    print(f"wrote {out}")
+    return 0
