@@ -185,9 +185,10 @@ class Trainer:
 
 
 def train(data: str, out: Path, cfg: TrainConfig, max_steps: int, resume: bool = False,
-          progress: bool = True, max_seconds: float | None = None) -> list[dict]:
+          progress: bool = True, max_seconds: float | None = None, rrd: Path | None = None) -> list[dict]:
     """Train until `max_steps` optimizer steps in all, or `max_seconds` of this call (a checkpoint
-    at the end either way); returns this call's metric rows."""
+    at the end either way); returns this call's metric rows. `rrd`: also log the loss curves (total
+    and per modality, gradient norm) to a rerun recording there."""
     from tqdm import tqdm
 
     out = Path(out)
@@ -203,6 +204,7 @@ def train(data: str, out: Path, cfg: TrainConfig, max_steps: int, resume: bool =
     rows, t0 = [], time.perf_counter()
     bar = tqdm(total=max_steps, initial=trainer.step, unit="step", desc="train", disable=not (progress and lead))
     log = open(out / "metrics.jsonl", "a") if lead else None
+    curves = _Curves(rrd) if (lead and rrd is not None) else None
     try:
         for batch in trainer.batches():
             if trainer.step >= max_steps:
@@ -219,6 +221,8 @@ def train(data: str, out: Path, cfg: TrainConfig, max_steps: int, resume: bool =
                                     trainer.world)
             if lead:
                 log.write(json.dumps(row) + "\n")
+                if curves is not None:
+                    curves.log(row)
                 if trainer.step % cfg.checkpoint_every == 0 or trainer.step >= max_steps or out_of_time:
                     log.flush()
                     trainer.save()
@@ -228,7 +232,30 @@ def train(data: str, out: Path, cfg: TrainConfig, max_steps: int, resume: bool =
         bar.close()
         if log is not None:
             log.close()
+        if curves is not None:
+            curves.close()
     return rows
+
+
+class _Curves:
+    """Loss curves in a rerun recording (timeline "step")."""
+
+    def __init__(self, path: Path):
+        import rerun as rr
+
+        self.rr = rr
+        self.rec = rr.RecordingStream("world_model_train")
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        self.rec.set_sinks(rr.FileSink(str(path)))
+
+    def log(self, row: dict) -> None:
+        self.rec.set_time("step", sequence=row["step"])
+        for name in ("loss", "rgb", "depth", "normal", "grad_norm"):
+            self.rec.log(f"train/{name}", self.rr.Scalars(row[name]))
+
+    def close(self) -> None:
+        self.rec.flush()
+        self.rec.disconnect()
 
 
 def _init_distributed() -> tuple[int, int]:
@@ -312,6 +339,7 @@ def add_arguments(p) -> None:
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--batch-size", type=int, help="clips per step (default: the preset's)")
     p.add_argument("--seed", type=int, help="run seed (default 0)")
+    p.add_argument("--rrd", type=Path, help="also log loss curves to this rerun .rrd recording")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -325,7 +353,7 @@ def run(args) -> int:
     if overrides.get("batch_size", 1) < 1:
         raise InputError(f"--batch-size must be at least 1, got {args.batch_size}")
     rows = train(str(args.data), args.out, replace(cfg, **overrides), args.max_steps, args.resume,
-                 progress=not args.quiet)
+                 progress=not args.quiet, rrd=args.rrd)
     last = rows[-1] if rows else {"step": args.max_steps, "loss": float("nan")}
     import os
 

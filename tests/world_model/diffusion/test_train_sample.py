@@ -148,3 +148,13 @@ def test_sample_clips_writes_one_sample_per_clip_and_seed(built_dataset, tmp_pat
     assert main(["sample", str(tmp_path / "run"), str(built_dataset), "--keys", "nope", "--out",
                  str(tmp_path / "x")]) == 2
     assert "nope" in capsys.readouterr().err
+
+
+def test_loss_curves_go_to_a_rerun_recording(built_dataset, tmp_path):
+    from tests.dataengine.test_inspect import summarise
+
+    rows = train(str(built_dataset), tmp_path / "run", CFG, max_steps=2, progress=False,
+                 rrd=tmp_path / "train.rrd")
+    entities = summarise(tmp_path / "train.rrd")
+    assert {"train/loss", "train/depth", "train/grad_norm"} <= set(entities)
+    assert entities["train/loss"]["rows"] == len(rows) == 2
