@@ -42,6 +42,21 @@ def collate(items: list[dict]) -> dict:
     return out
 
 
+def bucket_batches(items, batch_size: int):
+    """Batches of `batch_size` items of one clip shape (frames, height, width): a mixture whose
+    members have different sizes or frame counts trains on homogeneous batches. Items wait in their
+    bucket; a bucket is emitted when full (leftovers at the end of an epoch are dropped, as
+    drop_last drops a short last batch)."""
+    buckets: dict[tuple, list] = {}
+    for item in items:
+        key = tuple(item["rgb"].shape)
+        bucket = buckets.setdefault(key, [])
+        bucket.append(item)
+        if len(bucket) == batch_size:
+            yield collate(bucket)
+            buckets[key] = []
+
+
 def _depth_valid(item: dict, T: int, H: int, W: int) -> torch.Tensor:
     if "depth" not in item:
         return torch.zeros(T, 1, H, W, dtype=torch.bool)

@@ -58,8 +58,9 @@ TRAIN_PRESETS = {
 
 
 class Trainer:
-    def __init__(self, data: str, out: Path, cfg: TrainConfig):
+    def __init__(self, data, out: Path, cfg: TrainConfig, weights=None, sizes=None):
         self.data, self.out, self.cfg = data, Path(out), cfg
+        self.weights, self.sizes = weights, sizes
         self.codec = self._codec()
         mcfg = get_preset(cfg.preset, **cfg.model)
         torch.manual_seed(cfg.seed)
@@ -89,24 +90,33 @@ class Trainer:
 
     # -- data ----------------------------------------------------------------------------------
     def dataset(self):
+        """The train split of DATA, or a weighted mixture of several (dataengine.mixture): each
+        member at its own size and frame count (`sizes`: (H, W, frames) per member or None)."""
         from dataengine import open_dataset
+        from dataengine.mixture import open_mixture
 
+        paths = [self.data] if isinstance(self.data, str) else list(self.data)
+        sizes = self.sizes or [None] * len(paths)
         # rank 0 of 1 on every rank: each rank reads the global batch and trains on its slice, so a
-        # run's samples, noise and losses do not depend on the number of ranks (batches.py).
-        return open_dataset(self.data, split="train", modalities=list(batches.MODALITIES),
-                            num_frames=self.cfg.frames, resize=(self.cfg.height, self.cfg.width),
-                            shuffle=True, seed=self.cfg.seed, rank=0, world_size=1)
+        # run's samples, noise and losses do not depend on the number of ranks.
+        default = (self.cfg.height, self.cfg.width, self.cfg.frames)
+        members = [open_dataset(p, split="train", modalities=list(batches.MODALITIES),
+                                num_frames=(s or default)[2], resize=tuple((s or default)[:2]),
+                                shuffle=True, seed=self.cfg.seed, rank=0, world_size=1)
+                   for p, s in zip(paths, sizes)]
+        if len(members) == 1:
+            return members[0]
+        return open_mixture(members, self.weights or [1.0] * len(members), seed=self.cfg.seed)
 
     def batches(self):
-        """(epoch, index in epoch, collated batch) forever, resuming at the saved position."""
+        """Collated batches (of one clip shape) forever, resuming at the saved position."""
         from torch.utils.data import DataLoader
 
         ds = self.dataset()
         while True:
             ds.set_epoch(self.epoch)
-            loader = DataLoader(ds, batch_size=self.cfg.batch_size, collate_fn=batches.collate,
-                                drop_last=True)
-            for i, batch in enumerate(loader):
+            loader = DataLoader(ds, batch_size=None)
+            for i, batch in enumerate(batches.bucket_batches(loader, self.cfg.batch_size)):
                 if i < self.batch_in_epoch:
                     continue            # resuming mid-epoch: these were trained on already
                 self.batch_in_epoch = i + 1
@@ -184,23 +194,28 @@ class Trainer:
         self.step, self.epoch, self.batch_in_epoch = state["step"], state["epoch"], state["batch_in_epoch"]
 
 
-def train(data: str, out: Path, cfg: TrainConfig, max_steps: int, resume: bool = False,
-          progress: bool = True, max_seconds: float | None = None, rrd: Path | None = None) -> list[dict]:
+def train(data, out: Path, cfg: TrainConfig, max_steps: int, resume: bool = False,
+          progress: bool = True, max_seconds: float | None = None, rrd: Path | None = None,
+          weights=None, sizes=None) -> list[dict]:
     """Train until `max_steps` optimizer steps in all, or `max_seconds` of this call (a checkpoint
     at the end either way); returns this call's metric rows. `rrd`: also log the loss curves (total
-    and per modality, gradient norm) to a rerun recording there."""
+    and per modality, gradient norm) to a rerun recording there. `data`: one dataset, or a list
+    mixed with `weights` (sampling rates), each member at `sizes[i]` = (H, W, frames) or the
+    config's size when None."""
     from tqdm import tqdm
 
     out = Path(out)
-    trainer = Trainer(data, out, cfg)
+    trainer = Trainer(data, out, cfg, weights, sizes)
     lead = trainer.rank == 0                 # only rank 0 writes the run folder
+    spec = {"train": asdict(cfg), "data": [str(d) for d in ([data] if isinstance(data, (str, Path)) else data)],
+            "weights": weights, "sizes": sizes}
     if lead:
-        _check_run_folder(out, cfg, resume)
+        _check_run_folder(out, spec, resume)
     if resume and (ckpt := latest_checkpoint(out)) is not None:
         trainer.restore(ckpt)
     if lead:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "train_config.json").write_text(json.dumps(asdict(cfg), indent=1, sort_keys=True))
+        (out / "train_config.json").write_text(json.dumps(spec, indent=1, sort_keys=True))
     rows, t0 = [], time.perf_counter()
     bar = tqdm(total=max_steps, initial=trainer.step, unit="step", desc="train", disable=not (progress and lead))
     log = open(out / "metrics.jsonl", "a") if lead else None
@@ -258,6 +273,13 @@ class _Curves:
         self.rec.disconnect()
 
 
+def _size(text: str) -> tuple[int, int, int]:
+    parts = text.lower().split("x")
+    if len(parts) != 3 or not all(p.isdigit() and 0 < int(p) <= 4096 for p in parts):
+        raise InputError(f"--sizes {text!r}: expected HxWxFRAMES, e.g. 32x32x9")
+    return int(parts[0]), int(parts[1]), int(parts[2])
+
+
 def _init_distributed() -> tuple[int, int]:
     """(rank, world size): from torchrun's environment (gloo on CPU, nccl on CUDA), else (0, 1)."""
     import os
@@ -285,14 +307,15 @@ def _any_rank(flag: bool, world: int) -> bool:
     return bool(_sum_over_ranks(torch.tensor([float(flag)]), world)[0] > 0)
 
 
-def _check_run_folder(out: Path, cfg: TrainConfig, resume: bool) -> None:
+def _check_run_folder(out: Path, spec: dict, resume: bool) -> None:
+    """A run folder is continued only with --resume and the same data and configuration."""
     saved = out / "train_config.json"
     if not saved.is_file():
         return
     if not resume:
         raise InputError(f"{out}: holds a training run; pass --resume to continue it or choose another --out")
-    if json.loads(saved.read_text()) != json.loads(json.dumps(asdict(cfg))):
-        raise InputError(f"{out}: was trained with another configuration ({saved}); resume with the same")
+    if json.loads(saved.read_text()) != json.loads(json.dumps(spec)):
+        raise InputError(f"{out}: was trained with another configuration or data ({saved}); resume with the same")
 
 
 def _text_encoder(mcfg):
@@ -332,7 +355,11 @@ def _unflatten_optimizer(tensors: dict[str, torch.Tensor], meta: dict) -> dict:
 # -- the `world-model train` verb (world_model/cli.py) ---------------------------------------------
 
 def add_arguments(p) -> None:
-    p.add_argument("data", help="dataset folder, manifest or shard (its train split is used)")
+    p.add_argument("data", nargs="+", help="dataset folder(s), manifest(s) or shard(s): their train "
+                   "splits; several are mixed (--weights)")
+    p.add_argument("--weights", type=float, nargs="+", help="sampling rate per dataset (default: equal)")
+    p.add_argument("--sizes", nargs="+", help="HxWxFRAMES per dataset (default: the preset's), e.g. "
+                   "32x32x9 48x64x5; batches hold clips of one size")
     p.add_argument("--preset", default="tiny", choices=sorted(TRAIN_PRESETS), help="model and run preset")
     p.add_argument("--out", required=True, type=Path, help="run folder (config, checkpoints, metrics)")
     p.add_argument("--max-steps", type=int, required=True, help="stop after N optimizer steps in all")
@@ -352,8 +379,14 @@ def run(args) -> int:
     overrides = {k: v for k, v in (("batch_size", args.batch_size), ("seed", args.seed)) if v is not None}
     if overrides.get("batch_size", 1) < 1:
         raise InputError(f"--batch-size must be at least 1, got {args.batch_size}")
-    rows = train(str(args.data), args.out, replace(cfg, **overrides), args.max_steps, args.resume,
-                 progress=not args.quiet, rrd=args.rrd)
+    data = args.data[0] if len(args.data) == 1 else args.data
+    for name in ("weights", "sizes"):
+        given = getattr(args, name)
+        if given is not None and len(given) != len(args.data):
+            raise InputError(f"--{name}: {len(given)} values for {len(args.data)} datasets")
+    sizes = [_size(s) for s in args.sizes] if args.sizes else None
+    rows = train(data, args.out, replace(cfg, **overrides), args.max_steps, args.resume,
+                 progress=not args.quiet, rrd=args.rrd, weights=args.weights, sizes=sizes)
     last = rows[-1] if rows else {"step": args.max_steps, "loss": float("nan")}
     import os
 

@@ -158,3 +158,14 @@ def test_loss_curves_go_to_a_rerun_recording(built_dataset, tmp_path):
     entities = summarise(tmp_path / "train.rrd")
     assert {"train/loss", "train/depth", "train/grad_norm"} <= set(entities)
     assert entities["train/loss"]["rows"] == len(rows) == 2
+
+
+def test_a_mixture_at_two_sizes_trains_on_homogeneous_batches(built_dataset, tmp_path, capsys):
+    from world_model.cli import main
+
+    rows = train([str(built_dataset), str(built_dataset)], tmp_path / "mix", CFG, max_steps=3, progress=False,
+                 weights=[1.0, 3.0], sizes=[(16, 16, 5), (24, 32, 3)])
+    assert len(rows) == 3 and all(r["loss"] > 0 for r in rows)
+    assert main(["train", str(built_dataset), str(built_dataset), "--out", str(tmp_path / "m2"),
+                 "--max-steps", "1", "--sizes", "16x16"]) == 2
+    assert "--sizes" in capsys.readouterr().err
