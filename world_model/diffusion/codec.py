@@ -26,6 +26,9 @@ class PixelUnshuffle:
         self.factor = factor
         self.channels = 3 * factor * factor
 
+    def describe(self) -> dict:
+        return {"name": "pixel_unshuffle", "factor": self.factor}
+
     def check(self, frames: int, height: int, width: int) -> None:
         if height % self.factor or width % self.factor:
             raise InputError(f"pixel-unshuffle codec: {height}x{width} frames are not multiples of "
@@ -52,11 +55,16 @@ class CogVideoXVAE:
         from diffusers import AutoencoderKLCogVideoX
 
         root = check_folder(folder, "CogVideoX VAE")
-        self.vae = AutoencoderKLCogVideoX.from_pretrained(str(root), local_files_only=True).to(device, dtype)
+        self.folder = root
+        self.vae = AutoencoderKLCogVideoX.from_pretrained(str(root), local_files_only=True,
+                                                          torch_dtype=dtype).to(device)
         self.vae.requires_grad_(False).eval()
         self.scaling = float(self.vae.config.scaling_factor)
         self.channels = int(self.vae.config.latent_channels)
         self.temporal = int(getattr(self.vae.config, "temporal_compression_ratio", 4))
+
+    def describe(self) -> dict:
+        return {"name": "cogvideox_vae", "folder": str(self.folder)}
 
     def check(self, frames: int, height: int, width: int) -> None:
         if (frames - 1) % (2 * self.temporal) or height % 8 or width % 8:
@@ -75,3 +83,12 @@ class CogVideoXVAE:
 
     def latent_frames(self, frames: int) -> int:
         return (frames - 1) // self.temporal + 1
+
+
+def make_codec(desc: dict):
+    """A codec from its description (a run's checkpoint config)."""
+    if desc.get("name") == "cogvideox_vae":
+        return CogVideoXVAE(desc["folder"])
+    if desc.get("name") == "pixel_unshuffle":
+        return PixelUnshuffle(int(desc.get("factor", 2)))
+    raise InputError(f"unknown codec {desc!r}")

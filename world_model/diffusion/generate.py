@@ -25,11 +25,11 @@ from dataengine.errors import InputError
 
 from . import batches
 from . import modalities as M
-from .codec import PixelUnshuffle
+from .codec import make_codec
 from .model import ModelConfig, RGBDNTransformer
 from .sample import Guidance, sample
 from .schedule import Schedule
-from .text import MiniLMText, prompt
+from .text import MiniLMText, T5Text, prompt
 
 FOV_DEG = 60.0   # a single image carries no intrinsics: K is assumed (and said so in the sample)
 
@@ -46,8 +46,10 @@ def load_run(run: Path, weights: str = "ema"):
     model = RGBDNTransformer(mcfg)
     model.load_state_dict(tensors[weights])
     train_cfg = config["train"]
-    return (model.eval(), Schedule(train_cfg["objective"]), PixelUnshuffle(config["codec"]["factor"]),
-            MiniLMText(mcfg.max_text_tokens), train_cfg, ckpt)
+    text_desc = config.get("text", {"name": "all-MiniLM-L6-v2"})
+    text = T5Text(text_desc["folder"], mcfg.max_text_tokens) if text_desc["name"] == "t5" \
+        else MiniLMText(mcfg.max_text_tokens)
+    return model.eval(), Schedule(train_cfg["objective"]), make_codec(config["codec"]), text, train_cfg, ckpt
 
 
 def first_frame(image: Path, depth: Path | None, normal: Path | None, size: tuple[int, int]) -> dict:

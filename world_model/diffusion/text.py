@@ -33,6 +33,9 @@ class _HFText:
     def __init__(self, folder: Path, max_tokens: int, device="cpu"):
         self.folder, self.max_tokens, self.device = folder, max_tokens, device
 
+    def describe(self) -> dict:
+        return dict(self.identity)
+
     @torch.no_grad()
     def __call__(self, prompts: list[str]) -> torch.Tensor:
         """[B, max_tokens, dim] float32 token embeddings, zero past each prompt's end."""
@@ -75,4 +78,4 @@ class T5Text(_HFText):
         self.encoder = T5EncoderModel.from_pretrained(str(enc_dir), local_files_only=True,
                                                       torch_dtype=dtype).to(device).eval()
         self.dim = int(self.encoder.config.d_model)
-        self.identity = {"name": "t5", **folder_identity(root)}
+        self.identity = {"name": "t5", "folder": str(root), **folder_identity(root)}

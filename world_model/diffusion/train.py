@@ -24,7 +24,7 @@ from dataengine.errors import InputError
 from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 
 from . import batches
-from .codec import PixelUnshuffle
+from .codec import CogVideoXVAE, PixelUnshuffle
 from .model import RGBDNTransformer, get_preset
 from .schedule import Schedule
 
@@ -46,6 +46,8 @@ class TrainConfig:
     objective: str = "residual"
     checkpoint_every: int = 100
     seed: int = 0
+    vae: str | None = None          # a local AutoencoderKLCogVideoX folder (full-size presets)
+    t5: str | None = None           # a local T5 encoder folder (the paper preset's text)
     model: dict = field(default_factory=dict)   # ModelConfig overrides (tests: smaller still)
 
 
@@ -63,6 +65,9 @@ class Trainer:
         self.weights, self.sizes = weights, sizes
         self.codec = self._codec()
         mcfg = get_preset(cfg.preset, **cfg.model)
+        if mcfg.latent_channels != self.codec.channels:
+            raise InputError(f"preset {cfg.preset!r} has {mcfg.latent_channels} latent channels, the codec "
+                             f"{self.codec.describe()['name']} gives {self.codec.channels}")
         torch.manual_seed(cfg.seed)
         self.model = RGBDNTransformer(mcfg)
         self.schedule = Schedule(cfg.objective)
@@ -72,7 +77,7 @@ class Trainer:
         self.opt = torch.optim.AdamW(self.model.parameters(), lr=cfg.lr, betas=cfg.betas,
                                      weight_decay=cfg.weight_decay)
         self.sched = self.schedule.scheduler("ddpm")
-        self.text = _text_encoder(mcfg)
+        self.text = _text_encoder(mcfg, cfg.t5)
         self.gen = torch.Generator().manual_seed(cfg.seed)
         self.step, self.epoch, self.batch_in_epoch = 0, 0, 0
         self.rank, self.world = _init_distributed()
@@ -83,9 +88,11 @@ class Trainer:
             self.net = DistributedDataParallel(self.model)
 
     def _codec(self):
+        if self.cfg.vae:
+            return CogVideoXVAE(self.cfg.vae)
         if self.cfg.preset == "paper":
-            raise InputError("the paper preset trains on CogVideoX VAE latents: give the VAE folder "
-                             "(not yet wired into `world-model train`; see docs/world_model.md)")
+            raise InputError("the paper preset trains on CogVideoX VAE latents: give --vae DIR "
+                             "(a local AutoencoderKLCogVideoX folder, e.g. CogVideoX-5b-I2V/vae)")
         return PixelUnshuffle(2)
 
     # -- data ----------------------------------------------------------------------------------
@@ -182,7 +189,7 @@ class Trainer:
         state = {"step": self.step, "epoch": self.epoch, "batch_in_epoch": self.batch_in_epoch,
                  "optimizer_meta": _optimizer_meta(opt)}
         config = {"train": asdict(self.cfg), "model": self.model.config_dict(),
-                  "data": str(self.data), "codec": {"name": "pixel_unshuffle", "factor": 2}}
+                  "data": str(self.data), "codec": self.codec.describe(), "text": self.text.describe()}
         return save_checkpoint(self.out, self.step, tensors, config, state)
 
     def restore(self, folder: Path) -> None:
@@ -318,13 +325,14 @@ def _check_run_folder(out: Path, spec: dict, resume: bool) -> None:
         raise InputError(f"{out}: was trained with another configuration or data ({saved}); resume with the same")
 
 
-def _text_encoder(mcfg):
-    from .text import MiniLMText
+def _text_encoder(mcfg, t5: str | None):
+    from .text import MiniLMText, T5Text
 
-    if mcfg.text_dim != MiniLMText.dim:
-        raise InputError(f"text_dim {mcfg.text_dim}: the CPU presets' text encoder is MiniLM "
-                         f"({MiniLMText.dim}-d); T5 for the paper preset is not wired into training yet")
-    return MiniLMText(mcfg.max_text_tokens)
+    text = T5Text(t5, mcfg.max_text_tokens) if t5 else MiniLMText(mcfg.max_text_tokens)
+    if text.dim != mcfg.text_dim:
+        raise InputError(f"the model takes {mcfg.text_dim}-d text tokens, the text encoder "
+                         f"{text.describe()['name']} gives {text.dim}-d" + ("" if t5 else " (give --t5 DIR)"))
+    return text
 
 
 def _flatten_optimizer(opt_state: dict) -> dict[str, torch.Tensor]:
@@ -367,6 +375,8 @@ def add_arguments(p) -> None:
     p.add_argument("--batch-size", type=int, help="clips per step (default: the preset's)")
     p.add_argument("--seed", type=int, help="run seed (default 0)")
     p.add_argument("--rrd", type=Path, help="also log loss curves to this rerun .rrd recording")
+    p.add_argument("--vae", help="a local AutoencoderKLCogVideoX folder (latents for full-size presets)")
+    p.add_argument("--t5", help="a local T5 encoder folder (text for the paper preset)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -376,7 +386,8 @@ def run(args) -> int:
     if args.max_steps < 1:
         raise InputError(f"--max-steps must be at least 1, got {args.max_steps}")
     cfg = TRAIN_PRESETS[args.preset]
-    overrides = {k: v for k, v in (("batch_size", args.batch_size), ("seed", args.seed)) if v is not None}
+    overrides = {k: v for k, v in (("batch_size", args.batch_size), ("seed", args.seed), ("vae", args.vae),
+                                   ("t5", args.t5)) if v is not None}
     if overrides.get("batch_size", 1) < 1:
         raise InputError(f"--batch-size must be at least 1, got {args.batch_size}")
     data = args.data[0] if len(args.data) == 1 else args.data
