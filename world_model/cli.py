@@ -7,6 +7,7 @@ problems, 2 bad usage or bad input.
     world-model train DATA --preset tiny --out RUN --max-steps N [--resume]   (diffusion/train.py)
     world-model generate --image PNG --instruction TEXT --run RUN --out DIR    (diffusion/generate.py)
     world-model sample RUN DATA --out DIR [--keys K ...] [--seeds S ...]     (diffusion/sample_clips.py)
+    world-model evaluate RUN DATA --table 2 --json OUT [--report DIR]        (eval/run.py)
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ VERBS = {
     "train": ("world_model.diffusion.train", "train the RGB-DN video diffusion world model on shards"),
     "generate": ("world_model.diffusion.generate", "an RGB-DN video from a first frame and an instruction"),
     "sample": ("world_model.diffusion.sample_clips", "predicted futures of dataset clips, as a dataset"),
+    "evaluate": ("world_model.eval.run", "the paper's Table 2 on held-out clips, with baselines"),
 }
 
 

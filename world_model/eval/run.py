@@ -1,0 +1,87 @@
+"""`world-model evaluate RUN DATA --table 2 ... --json OUT [--report DIR]` (table2.py says what is
+measured). `--report DIR` writes the table as Markdown and side-by-side videos (prediction over
+truth: RGB | depth | normals) of the best and the worst clip by the model's PSNR."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from dataengine.errors import InputError
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run", type=Path, help="a training run folder (world-model train)")
+    p.add_argument("data", help="dataset folder, manifest or shard")
+    p.add_argument("--table", type=int, required=True, choices=[2, 3], help="which of the paper's tables")
+    p.add_argument("--samples-per-clip", type=int, default=1, help="sampled futures per clip (paper: 10)")
+    p.add_argument("--clips", type=int, help="at most N clips")
+    p.add_argument("--split", default="val", help="the held-out split (default val)")
+    p.add_argument("--steps", type=int, help="sampling steps (default 50)")
+    p.add_argument("--json", type=Path, required=True, help="write every row and the means here")
+    p.add_argument("--report", type=Path, help="a folder for the Markdown table and videos")
+
+
+def run(args) -> int:
+    if args.table == 3:
+        raise InputError("--table 3 (novel views from monocular video) is not built yet; --table 2 is")
+    if args.samples_per_clip < 1 or (args.clips is not None and args.clips < 1):
+        raise InputError("--samples-per-clip and --clips must be at least 1")
+    from .table2 import evaluate_table2
+
+    result = evaluate_table2(args.run, args.data, args.split, args.samples_per_clip, args.clips, args.steps)
+    videos = result.pop("_videos")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(result, indent=1, default=float))
+    print(result["table"])
+    if args.report:
+        write_report(args.report, result, videos)
+        print(f"report in {args.report}")
+    return 0
+
+
+def write_report(folder: Path, result: dict, videos: list) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "table2.md").write_text(f"# Table 2: {result['data']} ({result['split']}), run {result['run']}\n\n"
+                                      + result["table"] + "\n")
+    model_rows = [r for r in result["rows"] if r["method"] == "model" and r["seed"] == 0]
+    if not model_rows:
+        return
+    order = sorted(model_rows, key=lambda r: r["psnr"])
+    by_key = {truth["key"]: (truth, pred) for truth, pred in videos}
+    for label, row in (("worst", order[0]), ("best", order[-1])):
+        truth, pred = by_key[row["key"]]
+        _side_by_side(folder / f"{label}_{_safe(row['key'])}.mp4", pred, truth)
+
+
+def _side_by_side(path: Path, pred: dict, truth: dict) -> None:
+    import cv2
+
+    from dataengine.colour import normals_to_rgb
+
+    T, H, W = truth["rgb"].shape[:3]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 4.0, (3 * W, 2 * H))
+    for t in range(T):
+        rows = []
+        for v in (pred, truth):
+            d = v["depth"] if v is pred else _relative(truth["depth"])
+            grey = np.repeat(((1 - np.clip(d[t], 0, 1)) * 255).astype(np.uint8)[..., None], 3, axis=2) \
+                if d is not None else np.zeros((H, W, 3), np.uint8)
+            n = normals_to_rgb(v["normal"][t]) if v.get("normal") is not None else np.zeros((H, W, 3), np.uint8)
+            rows.append(np.concatenate([v["rgb"][t], grey, n], axis=1))
+        writer.write(cv2.cvtColor(np.concatenate(rows, axis=0), cv2.COLOR_RGB2BGR))
+    writer.release()
+
+
+def _relative(depth):
+    if depth is None:
+        return None
+    ok = depth > 0
+    return np.where(ok, (depth - depth[ok].min()) / max(np.ptp(depth[ok]), 1e-9), 1.0) if ok.any() else depth
+
+
+def _safe(key: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "-" for c in key)[:60]
