@@ -1,0 +1,126 @@
+"""A Gymnasium environment per PyBullet task: the dataset's scenes, cameras, actions and success
+predicates, step by step (ManiSkill / Meta-World / RLBench-wrapper conventions).
+
+- `reset(seed=s)`: the recipe's randomisation for seed s (the same scene the PyBullet source
+  builds for that seed), objects settled;
+- `step(action)`: the dataset's 7-DoF action [x, y, z, rx, ry, rz, gripper] (target end-effector
+  position in metres, world frame, axis-angle orientation, gripper 1 = closed) held as the robot's
+  command for one recorded frame (sim rate / fps physics steps), executed by the expert's own
+  low-level controller (Runner.step: operational-space IK targets, grasp attachment);
+- observations: per chosen camera RGB, metric depth, normals (OpenCV camera frame), K and
+  T_world_cam; the robot state (7 joints, 2 fingers, gripper flag) and a world-frame point cloud
+  of `points` points sampled from all cameras' depth (background beyond `max_range` dropped);
+- `info["success"]`: the task's predicate after every step; reward 1.0 on success (sparse), the
+  episode terminates on success and truncates after `max_steps`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from scipy.spatial.transform import Rotation
+
+from .. import geometry
+from ..sources.pybullet import cameras as cams
+from ..sources.pybullet import sim
+from ..sources.pybullet.normals import normals_and_valid
+from ..sources.pybullet.source import PyBulletSource
+from ..sources.pybullet.tasks import TASKS
+
+WORKSPACE_LOW = np.array([-1.0, -1.0, 0.0, -np.pi, -np.pi, -np.pi, 0.0], np.float32)
+WORKSPACE_HIGH = np.array([1.0, 1.0, 1.5, np.pi, np.pi, np.pi, 1.0], np.float32)
+
+
+class PyBulletTaskEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, task: str, cameras=("front",), height: int = 64, width: int = 64,
+                 fps: float = 10.0, max_steps: int = 200, points: int = 1024, max_range: float = 2.5,
+                 normals: str = "depth", render_mode: str | None = None):
+        if task not in TASKS:
+            raise ValueError(f"unknown task {task!r}; known: {', '.join(TASKS)}")
+        self.source = PyBulletSource(PyBulletSource.Params(tasks=[task], cameras=list(cameras), height=height,
+                                                           width=width, fps=fps), name="env")
+        self.task_name, self.camera_names = task, tuple(cameras)
+        self.H, self.W, self.max_steps, self.n_points, self.max_range = height, width, max_steps, points, max_range
+        self.normal_mode, self.render_mode = normals, render_mode
+        self.action_space = spaces.Box(WORKSPACE_LOW, WORKSPACE_HIGH, dtype=np.float32)
+        self.observation_space = self._observation_space()
+        self.world = None
+        self._steps = 0
+
+    def _observation_space(self) -> spaces.Dict:
+        H, W = self.H, self.W
+        cam = spaces.Dict({
+            "rgb": spaces.Box(0, 255, (H, W, 3), np.uint8),
+            "depth": spaces.Box(0.0, np.inf, (H, W), np.float32),
+            "normal": spaces.Box(-1.0, 1.0, (H, W, 3), np.float32),
+            "K": spaces.Box(-np.inf, np.inf, (3, 3), np.float32),
+            "T_world_cam": spaces.Box(-np.inf, np.inf, (4, 4), np.float32)})
+        return spaces.Dict({"cameras": spaces.Dict({c: cam for c in self.camera_names}),
+                            "state": spaces.Box(-np.inf, np.inf, (10,), np.float32),
+                            "points": spaces.Box(-np.inf, np.inf, (self.n_points, 3), np.float32)})
+
+    # -- Gymnasium API ---------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        scene_seed = int(self.np_random.integers(2**31)) if seed is None else int(seed)
+        self.cid = sim.client()
+        self.world = self.source.build_world(self.cid, self.task_name, scene_seed)
+        self.world.run.settle_world()
+        self.world.run.record = False
+        self._steps = 0
+        return self._observe(), {"success": bool(self.world.task.success()), "scene_seed": scene_seed,
+                                 "instruction": self.world.instruction}
+
+    def step(self, action):
+        if self.world is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action, np.float64)
+        if a.shape != (7,) or not np.isfinite(a).all():
+            raise ValueError(f"action must be 7 finite numbers [x, y, z, rx, ry, rz, gripper], got {a.shape}")
+        run, robot = self.world.run, self.world.robot
+        closed = a[6] > 0.5
+        if closed != robot.gripper_closed:
+            robot.set_gripper(closed)
+        orn = Rotation.from_rotvec(a[3:6]).as_quat()
+        for _ in range(run.steps_per_frame):
+            run.step(a[:3], orn)
+        self._steps += 1
+        success = bool(self.world.task.success())
+        truncated = self._steps >= self.max_steps and not success
+        return self._observe(), float(success), success, truncated, {"success": success}
+
+    def render(self):
+        if self.render_mode == "rgb_array" and self.world is not None:
+            return self._observe()["cameras"][self.camera_names[0]]["rgb"]
+        return None
+
+    def close(self) -> None:
+        self.world = None
+
+    # -- observations ----------------------------------------------------------------------------
+    def _observe(self) -> dict[str, Any]:
+        look, robot = self.world.look, self.world.robot
+        light = (look.light_direction, look.light_colour)
+        views, clouds = {}, []
+        for spec in self.world.cameras:
+            T = spec.T_static if spec.T_static is not None else cams.wrist_pose(*robot.hand_pose())
+            rgb, depth, raw = cams.render(self.cid, T, spec.K, spec.proj, self.W, self.H, light)
+            normal, _ = normals_and_valid(self.cid, spec.K, T, depth, raw, mode=self.normal_mode,
+                                          cache=self.world.shapes)
+            views[spec.name] = {"rgb": rgb, "depth": depth, "normal": normal.astype(np.float32),
+                                "K": spec.K.astype(np.float32), "T_world_cam": T.astype(np.float32)}
+            near = (depth > 0) & (depth < self.max_range)
+            clouds.append(geometry.transform_points(T, geometry.backproject(depth, spec.K)[near]))
+        return {"cameras": views, "state": robot.state().astype(np.float32),   # 9 joints + gripper flag
+                "points": self._sample(np.concatenate(clouds))}
+
+    def _sample(self, pts: np.ndarray) -> np.ndarray:
+        if len(pts) == 0:
+            return np.zeros((self.n_points, 3), np.float32)
+        idx = self.np_random.choice(len(pts), self.n_points, replace=len(pts) < self.n_points)
+        return pts[idx].astype(np.float32)
