@@ -248,6 +248,8 @@ def train(data, out: Path, cfg: TrainConfig, max_steps: int, resume: bool = Fals
                 if trainer.step % cfg.checkpoint_every == 0 or trainer.step >= max_steps or out_of_time:
                     log.flush()
                     trainer.save()
+                    if curves is not None:      # a sample video beside the curves, per checkpoint
+                        curves.log_sample(trainer, batch)
             if out_of_time:
                 break
     finally:
@@ -274,6 +276,25 @@ class _Curves:
         self.rec.set_time("step", sequence=row["step"])
         for name in ("loss", "rgb", "depth", "normal", "grad_norm"):
             self.rec.log(f"train/{name}", self.rr.Scalars(row[name]))
+
+    def log_sample(self, trainer: "Trainer", batch: dict, steps: int = 10) -> None:
+        """The current model's prediction for the batch's first clip (RGB | depth | normals over the
+        truth), as images on the "frame" timeline under samples/step_N."""
+        from . import modalities as M
+        from .sample import Guidance, sample
+
+        one = {k: (v[:1] if hasattr(v, "shape") or isinstance(v, list) else v) for k, v in batch.items()}
+        b = batches.make_batch(one, trainer.codec)
+        text = trainer.text(b.prompts)
+        z = sample(trainer.model.eval(), trainer.schedule, b.cond[:, :1], b.z.shape[1], text, seed=0,
+                   steps=steps, guidance=Guidance(1.0, 1.0))
+        trainer.model.train()
+        pred, truth = batches.decode(trainer.codec, z)[0], batches.images(one)[0]
+        for t in range(pred.shape[0]):
+            self.rec.set_time("frame", sequence=t)
+            rows = [torch.cat([v[t, 0:3], v[t, 3:6], v[t, 6:9]], dim=2) for v in (pred, truth)]
+            img = M.image_to_rgb(torch.cat(rows, dim=1)[None, None])[0, 0].permute(1, 2, 0).numpy()
+            self.rec.log(f"samples/step_{trainer.step:06d}", self.rr.Image(img))
 
     def close(self) -> None:
         self.rec.flush()

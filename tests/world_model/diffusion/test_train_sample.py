@@ -158,6 +158,8 @@ def test_loss_curves_go_to_a_rerun_recording(built_dataset, tmp_path):
     entities = summarise(tmp_path / "train.rrd")
     assert {"train/loss", "train/depth", "train/grad_norm"} <= set(entities)
     assert entities["train/loss"]["rows"] == len(rows) == 2
+    # a sample video per checkpoint (every 2 steps here): prediction over truth, one image per frame
+    assert entities["samples/step_000002"]["rows"] == CFG.frames
 
 
 def test_a_mixture_at_two_sizes_trains_on_homogeneous_batches(built_dataset, tmp_path, capsys):
