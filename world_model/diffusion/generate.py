@@ -2,14 +2,16 @@
 
     world-model generate --image first.png --instruction "open the drawer" --run RUN --out DIR
                          [--depth D.npy] [--normal N.npy] [--embodiment franka_panda] [--seed S]
-                         [--frames F] [--steps N] [--no-guidance]
+                         [--frames F] [--steps N] [--no-guidance] [--reconstruct --near M --far M]
 
 DIR is a dataset folder (one sample: rgb, relative depth with 0 = near, normals in the OpenCV
 camera frame; `open_dataset`, `dataengine inspect` and `world-model reconstruct` take it as it is)
 plus DIR/preview.mp4, RGB | depth | normals side by side. The first frame's depth (metres, .npy
 [H, W]) and normals (.npy [H, W, 3], OpenCV camera frame) are optional: without them that
 conditioning is zero, as for the 5 % of training samples whose conditioning was dropped.
-The same run, inputs and seed give the same sample.
+The same run, inputs and seed give the same sample. `--reconstruct` chains `world-model
+reconstruct` (DIR/recon: refined depth and per-frame point clouds), mapping the relative depth to
+metres with --near/--far.
 """
 
 from __future__ import annotations
@@ -151,6 +153,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frames", type=int, help="frames to generate (default: the run's)")
     p.add_argument("--steps", type=int, help="sampling steps (default 50)")
     p.add_argument("--no-guidance", action="store_true", help="one pass per step (s_text = s_image = 1)")
+    p.add_argument("--reconstruct", action="store_true",
+                   help="then run `world-model reconstruct` on the sample into DIR/recon (4D point clouds)")
+    p.add_argument("--near", type=float, default=0.5, help="with --reconstruct: metres of relative depth 0")
+    p.add_argument("--far", type=float, default=2.0, help="with --reconstruct: metres of relative depth 1")
 
 
 def run(args) -> int:
@@ -165,4 +171,12 @@ def run(args) -> int:
     out = generate(args.run, args.image, args.instruction, args.out, args.embodiment, args.depth,
                    args.normal, args.seed, args.frames, args.steps, guidance)
     print(f"wrote {out} (one sample) and {out / 'preview.mp4'}")
+    if args.reconstruct:
+        from world_model.cli import main
+
+        # The generated depth is relative: --near/--far say which metres its 0 and 1 stand for.
+        code = main(["reconstruct", str(out), "--out", str(out / "recon"), "--near", str(args.near),
+                     "--far", str(args.far)])
+        if code:
+            return code
     return 0

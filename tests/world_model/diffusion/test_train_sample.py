@@ -94,6 +94,17 @@ def test_generate_writes_a_dataset_sample_deterministically(built_dataset, tmp_p
     assert a["rgb"].shape == (5, 3, 16, 16) and a["depth_kind"] == "relative"
     assert torch.equal(a["rgb"], b["rgb"]) and torch.equal(a["normal"], b["normal"])
     assert "push the ball" in a["instruction"]
+    # --reconstruct chains the 4D reconstruction on the generated sample (given first-frame geometry:
+    # a plane 1-2 m away facing the camera, so a barely trained model still predicts valid normals)
+    depth = np.linspace(1.0, 2.0, 24 * 32, dtype=np.float32).reshape(24, 32)
+    normal = np.zeros((24, 32, 3), np.float32)
+    normal[..., 2] = -1
+    np.save(tmp_path / "d.npy", depth)
+    np.save(tmp_path / "n.npy", normal)
+    assert main([*args, "--out", str(tmp_path / "g3"), "--depth", str(tmp_path / "d.npy"), "--normal",
+                 str(tmp_path / "n.npy"), "--reconstruct", "--near", "0.5", "--far", "1.5"]) == 0
+    summary = json.loads((tmp_path / "g3" / "recon" / "summary.json").read_text())
+    assert list(summary["clips"]) == [a["key"]] and summary["clips"][a["key"]]["frames"] == 5
 
 
 def test_generate_names_bad_inputs(tmp_path, capsys):
