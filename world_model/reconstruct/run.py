@@ -83,6 +83,10 @@ def _jobs(ds, args, preset, solver):
         if wanted is not None and key not in wanted:
             continue
         rgb, depth, normal, K, T_wc, flow, back, valid = _clip_arrays(item, key)
+        empty = [t for t in range(normal.shape[0]) if not (np.linalg.norm(normal[t], axis=-1) > 0.5).any()]
+        if empty:
+            raise InputError(f"sample {key}: frame(s) {empty[:5]} have no valid normal (all zero): "
+                             "reconstruction integrates normals")
         kind = str(item.get("depth_kind", "metric"))
         if kind != "metric" and (args.near is None or args.far is None):
             raise InputError(f"sample {key}: depth is {kind!r}; give --near and --far (metres)")
