@@ -47,7 +47,11 @@ def _encode_rgb(members, meta, cam, enc, _stats) -> None:
 
 
 def _encode_depth(members, meta, cam, enc, stats_out) -> None:
-    valid = (cam.valid if cam.valid is not None else cam.depth > 0) & np.isfinite(cam.depth)
+    # Without a mask, 0 marks invalid metric depth only: relative depth's 0 is its nearest value.
+    if cam.valid is not None:
+        valid = cam.valid & np.isfinite(cam.depth)
+    else:
+        valid = (cam.depth > 0) if cam.depth_kind == "metric" else np.isfinite(cam.depth)
     quant = codecs.depth_quantisation(cam.depth, valid, cam.depth_kind) if enc.depth == "png16" else None
     info = {"kind": cam.depth_kind, "unit": "m" if cam.depth_kind == "metric" else "1"}
     if quant is None:

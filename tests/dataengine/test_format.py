@@ -136,3 +136,18 @@ def test_flow_png_is_smaller_and_rejects_wrong_layout(episode):
         codecs.encode_flow_png(np.full_like(cam.flow, np.nan))
     with pytest.raises(ValueError, match="stacked frames"):
         codecs.decode_flow_png(png, 3)                    # 4 frames stored, 3 asked for
+
+
+def test_relative_depth_zero_is_a_value_not_invalid():
+    """Relative depth of exactly 0 (the documented near value) survives without a valid mask."""
+    from dataengine.episode import CameraClip, Episode
+    from dataengine.format import Encoding, decode_sample, encode_clip
+
+    rel = np.linspace(0, 1, 2 * 4 * 5, dtype=np.float32).reshape(2, 4, 5)
+    cam = CameraClip("c", np.zeros((2, 4, 5, 3), np.uint8), np.eye(3), np.tile(np.eye(4), (2, 1, 1)),
+                     depth=rel, depth_kind="relative")
+    ep = Episode("e-000000", "e", 0, 10.0, "", "", [cam])
+    members = {k: v for k, v in encode_clip(ep, cam, "train", Encoding(), {}).items() if k != "__key__"}
+    out = decode_sample(members, "test")
+    assert out["depth_valid"].all() and abs(out["depth"][0, 0, 0]) < 1e-5
+    assert np.allclose(out["depth"], rel, atol=1e-4)
