@@ -74,3 +74,21 @@ def test_killed_run_leaves_no_summary(slow_dataset, tmp_path):
     assert proc.wait() == -signal.SIGKILL, "the run finished before it could be killed"
     assert not (out / "summary.json").exists()           # nothing claims the run completed
     assert not list(out.glob(".summary.json.*"))
+
+
+def test_a_rejected_run_creates_no_output(tmp_path):
+    """Relative depth without --near/--far is refused before --out exists."""
+    import numpy as np
+
+    from dataengine.episode import CameraClip, Episode
+    from dataengine.episode_writer import write_episodes
+
+    T, H, W = 3, 8, 8
+    normal = np.zeros((T, H, W, 3), np.float32)
+    normal[..., 2] = -1
+    cam = CameraClip("c", np.zeros((T, H, W, 3), np.uint8), np.array([[8.0, 0, 4], [0, 8.0, 4], [0, 0, 1]]),
+                     np.tile(np.eye(4), (T, 1, 1)), depth=np.full((T, H, W), 0.5, np.float32), depth_kind="relative",
+                     normal=normal)
+    data = write_episodes([Episode("e-000000", "e", 0, 10.0, "", "", [cam])], tmp_path / "ds", "t")
+    assert main(["reconstruct", str(data), "--out", str(tmp_path / "out")]) == 2
+    assert not (tmp_path / "out").exists()

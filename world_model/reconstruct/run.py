@@ -17,6 +17,7 @@ usage or bad input.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import re
 import shutil
@@ -238,6 +239,16 @@ def run(args) -> int:
     if args.device:
         solver = _torch_solver(args.device)
 
+    # The first clip is read (and its options checked: depth kind, --near/--far, normals) before
+    # anything is created: a rejected run leaves no --out behind.
+    jobs = _jobs(ds, args, preset, solver)
+    try:
+        first = next(jobs)
+    except StopIteration:
+        first = None
+    except (OSError, ValueError, KeyError, RuntimeError) as exc:
+        raise InputError(f"{args.source}: {exc}") from None
+    jobs = itertools.chain([first], jobs) if first is not None else iter(())
     rec = None
     if args.rrd:
         import rerun as rr
@@ -251,7 +262,7 @@ def run(args) -> int:
     bar = tqdm(total=_expected_clips(ds, args), unit="clip", desc="reconstruct", file=sys.stderr,
                dynamic_ncols=True)
     try:
-        for job, res, seconds in _solved(_jobs(ds, args, preset, solver), args.workers):
+        for job, res, seconds in _solved(jobs, args.workers):
             key = job["key"]
             _write_clip(args, job, res, rec)
             summary[key] = {"frames": int(res.depth.shape[0]), "height": int(res.depth.shape[1]),
