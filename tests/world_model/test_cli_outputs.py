@@ -92,3 +92,13 @@ def test_a_rejected_run_creates_no_output(tmp_path):
     data = write_episodes([Episode("e-000000", "e", 0, 10.0, "", "", [cam])], tmp_path / "ds", "t")
     assert main(["reconstruct", str(data), "--out", str(tmp_path / "out")]) == 2
     assert not (tmp_path / "out").exists()
+
+
+def test_frames_and_size_are_chosen(slow_dataset, tmp_path):
+    import json
+
+    assert main(["reconstruct", str(slow_dataset), "--out", str(tmp_path / "r"), "--samples", "1",
+                 "--num-frames", "3", "--resize", "16", "20", "--no-ply"]) == 0
+    clip = next(iter(json.loads((tmp_path / "r" / "summary.json").read_text())["clips"].values()))
+    assert (clip["frames"], clip["height"], clip["width"]) == (3, 16, 20)
+    assert main(["reconstruct", str(slow_dataset), "--out", str(tmp_path / "x"), "--num-frames", "0"]) == 2

@@ -38,6 +38,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--keys", nargs="+", help="only these sample keys")
     p.add_argument("--samples", type=int, help="at most N clips")
     p.add_argument("--split", help="only this split (needs a dataset folder or manifest)")
+    p.add_argument("--num-frames", type=int, help="N evenly spaced frames of each clip (default: all)")
+    p.add_argument("--resize", type=int, nargs=2, metavar=("H", "W"),
+                   help="reconstruct at this size (K follows; flow vectors are scaled)")
     p.add_argument("--preset", default="rlbench", help="loss weights: rlbench, rt1_bridge, rt1, bridge")
     p.add_argument("--near", type=float, help="near plane (m) for relative/disparity depth")
     p.add_argument("--far", type=float, help="far plane (m) for relative/disparity depth")
@@ -231,8 +234,9 @@ def run(args) -> int:
     try:
         ds = open_dataset(str(src), split=args.split,
                           modalities=["rgb", "depth", "normal", "flow", "flow_backward", "valid"],
-                          with_meta=True)
-    except Exception as exc:  # unreadable manifest, bad split, no shards, ...
+                          with_meta=True, num_frames=args.num_frames,
+                          resize=tuple(args.resize) if args.resize else None)
+    except Exception as exc:  # unreadable manifest, bad split, bad --num-frames/--resize, no shards, ...
         raise InputError(f"{args.source}: cannot open dataset: {exc}") from None
 
     solver = {}
