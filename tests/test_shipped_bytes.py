@@ -30,6 +30,17 @@ def test_shipped_recipe_bytes_unchanged(name, tmp_path):
     assert _build(name, tmp_path / name) == expected
 
 
+@pytest.mark.parametrize("name", ["quickstart", "procedural", "pybullet_4d", "pybullet_suite", "real_videos"])
+def test_shipped_recipe_identity_unchanged(name):
+    """Every shipped recipe (the suite and real videos too, too slow to build here) keeps its
+    hash: a new source parameter whose default fills into resolved recipes would change it, so
+    existing builds could no longer resume and every sample's provenance would change."""
+    from dataengine.recipe import load_recipe
+
+    expected = json.loads(DIGESTS.read_text())["recipe_hashes"][name]
+    assert load_recipe(ROOT / "recipes" / f"{name}.yaml").content_hash() == expected
+
+
 if __name__ == "__main__" and "--write" in sys.argv:
     import tempfile
 

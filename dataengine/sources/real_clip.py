@@ -15,26 +15,36 @@ from .resample import FrameOptions, default_intrinsics, resize_and_crop
 
 def make_camera_clip(name: str, rgb: np.ndarray, opts: FrameOptions, where: str,
                      depth: np.ndarray | None = None, K: np.ndarray | None = None,
-                     depth_provenance: dict | None = None) -> tuple[CameraClip, str]:
-    """A CameraClip after resize/crop; returns it and the note on where K came from."""
+                     depth_provenance: dict | None = None, depth_kind: str = "metric",
+                     normal: np.ndarray | None = None, normal_provenance: dict | None = None
+                     ) -> tuple[CameraClip, str]:
+    """A CameraClip after resize/crop; returns it and the note on where K came from. Metric depth
+    marks invalid pixels with 0; relative and disparity depth are valid everywhere they are finite."""
     T, H, W = rgb.shape[:3]
     note = "camera info"
     if K is None:
         K, note = default_intrinsics(W, H, opts)
     arrays: dict[str, np.ndarray] = {"rgb": rgb}
-    if depth is not None:
-        if depth.shape != (T, H, W):
-            raise InputError(f"{where}: depth frames are {depth.shape[1:]} but colour frames are "
-                             f"{(H, W)} (mismatched frame sizes)")
-        arrays["depth"] = depth.astype(np.float32)
+    for key, arr, tail in (("depth", depth, ()), ("normal", normal, (3,))):
+        if arr is not None:
+            if arr.shape != (T, H, W, *tail):
+                raise InputError(f"{where}: {key} frames are {arr.shape[1:3]} but colour frames are "
+                                 f"{(H, W)} (mismatched frame sizes)")
+            arrays[key] = arr.astype(np.float32)
     arrays, K = resize_and_crop(arrays, K, opts, where)
     clip = CameraClip(name=name, rgb=np.ascontiguousarray(arrays["rgb"]), K=K,
                       T_world_cam=np.tile(np.eye(4), (T, 1, 1)))
     if depth is not None:
         d = arrays["depth"]
-        clip.depth = np.where(np.isfinite(d) & (d > 0), d, 0).astype(np.float32)
-        clip.depth_kind = "metric"
+        if depth_kind == "metric":
+            clip.depth = np.where(np.isfinite(d) & (d > 0), d, 0).astype(np.float32)
+        else:
+            clip.depth, clip.valid = np.where(np.isfinite(d), d, 0).astype(np.float32), np.isfinite(d)
+        clip.depth_kind = depth_kind
         clip.provenance["depth"] = depth_provenance or {"name": "sensor"}
+    if normal is not None:
+        clip.normal = np.ascontiguousarray(arrays["normal"])
+        clip.provenance["normal"] = normal_provenance or {"name": "given"}
     return clip, note
 
 

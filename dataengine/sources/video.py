@@ -45,9 +45,13 @@ class VideoSource:
         video = decode_video(item.path, p.backend, label=item.name)
         idx, fps = select_indices(video.times, video.fps, p, item.name)
         rgb = np.stack([video.frames[i] for i in idx])
-        clip, k_note = make_camera_clip(p.camera, rgb, p, item.name)
+        clip, k_note = self.camera_clip(rgb, item)
         instruction, embodiment = lookup_instruction(p, item)
         extra = {"file": item.name, "decoder": video.backend, "source_fps": video.fps,
                  "source_frames": len(video.frames), "frame_indices": idx.tolist(),
                  "intrinsics": k_note, "poses": "unknown: identity"}
         return make_episode(self.name, index, seed, fps, instruction, embodiment, clip, extra)
+
+    def camera_clip(self, frames: np.ndarray, item: InputItem):
+        """(CameraClip, note on K) of the selected frames (sources/rgbdn_video.py overrides it)."""
+        return make_camera_clip(self.params.camera, frames, self.params, item.name)

@@ -127,16 +127,19 @@ def _episode(video: torch.Tensor, instruction: str, embodiment: str, name: str, 
 
 
 def _preview(path: Path, cam) -> None:
-    """RGB | depth (near bright) | normals, side by side (mp4v: OpenCV's own encoder)."""
+    """RGB | depth (near bright) | normals ((n + 1) / 2, OpenGL axes), side by side as TesserAct
+    publishes its results (the `rgbdn_video` source reads it back);
+    mp4v, OpenCV's own encoder."""
     import cv2
 
     from dataengine.colour import normals_to_rgb
+    from dataengine.geometry import normals_to_opengl
 
     T, H, W = cam.rgb.shape[:3]
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 8.0, (3 * W, H))
     for t in range(T):
         grey = np.repeat(((1 - cam.depth[t]) * 255).astype(np.uint8)[..., None], 3, axis=2)
-        frame = np.concatenate([cam.rgb[t], grey, normals_to_rgb(cam.normal[t])], axis=1)
+        frame = np.concatenate([cam.rgb[t], grey, normals_to_rgb(normals_to_opengl(cam.normal[t]))], axis=1)
         writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
     writer.release()
 
