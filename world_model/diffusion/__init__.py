@@ -1,3 +1,8 @@
-"""The RGB-DN video diffusion world model (paper Sec. 4.1-4.2): model.py (the transformer and its
-presets), released.py (the released TesserAct checkpoint layout), codec.py (latent codecs),
-modalities.py (depth/normal channels for the model and back)."""
+"""The RGB-DN video diffusion world model (paper Sec. 4.1-4.2; docs/world_model.md).
+
+model.py (the transformer and its presets) · released.py (the released checkpoint layout) ·
+codec.py (pixel unshuffle, CogVideoX VAE) · modalities.py (depth/normal images and back) ·
+text.py (prompts, MiniLM, T5) · schedule.py (objectives) · batches.py (items to model inputs) ·
+train.py (the loop and `world-model train`) · sample.py (guided sampling) · generate.py and
+sample_clips.py (`world-model generate` / `sample`) · evaluate.py (moving-pixel scores).
+"""
