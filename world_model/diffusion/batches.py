@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import torch
 
+from dataengine.errors import InputError
+
 from . import modalities as M
 from .text import prompt
 
@@ -28,8 +30,11 @@ class Batch:
     prompts: list[str]
 
 
-def collate(items: list[dict]) -> dict:
-    """Stack loader items whose stored modalities may differ (absent ones are zeros + mask 0)."""
+def collate(items: list[dict], modalities=MODALITIES) -> dict:
+    """Stack loader items whose stored modalities may differ (absent ones are zeros + mask 0).
+    `modalities`: what the model takes (an RGB-only run: ("rgb",)); the others count as absent."""
+    check_modalities(modalities)
+    items = [{k: v for k, v in i.items() if k not in MODALITIES or k in modalities} for i in items]
     out = {"prompts": [prompt(i["instruction"], i["embodiment"]) for i in items],
            "depth_kind": [i.get("depth_kind") or "metric" for i in items], "key": [i["key"] for i in items]}
     rgb = torch.stack([i["rgb"] for i in items])
@@ -42,7 +47,14 @@ def collate(items: list[dict]) -> dict:
     return out
 
 
-def bucket_batches(items, batch_size: int):
+def check_modalities(modalities) -> tuple[str, ...]:
+    """A run's modalities: RGB and any of depth and normal, in the model's order."""
+    if "rgb" not in modalities or not set(modalities) <= set(MODALITIES):
+        raise InputError(f"modalities {list(modalities)}: expected rgb and any of depth, normal")
+    return tuple(m for m in MODALITIES if m in modalities)
+
+
+def bucket_batches(items, batch_size: int, modalities=MODALITIES):
     """Batches of `batch_size` items of one clip shape (frames, height, width): a mixture whose
     members have different sizes or frame counts trains on homogeneous batches. Items wait in their
     bucket; a bucket is emitted when full (leftovers at the end of an epoch are dropped, as
@@ -53,7 +65,7 @@ def bucket_batches(items, batch_size: int):
         bucket = buckets.setdefault(key, [])
         bucket.append(item)
         if len(bucket) == batch_size:
-            yield collate(bucket)
+            yield collate(bucket, modalities)
             buckets[key] = []
 
 

@@ -25,13 +25,16 @@ MOVING_DEPTH_M = 0.01
 
 
 def predict(model, schedule, codec, text_encoder, item: dict, seed: int = 0, steps: int | None = None,
-            guidance: Guidance = Guidance()) -> dict[str, np.ndarray]:
-    """The model's RGB, relative depth and normals [T, H, W(, C)] for a loader item's clip."""
-    b = batches.make_batch(batches.collate([item]), codec)
+            guidance: Guidance = Guidance(), modalities=batches.MODALITIES) -> dict[str, np.ndarray]:
+    """The model's RGB, relative depth and normals [T, H, W(, C)] for a loader item's clip.
+    `modalities`: what the run learnt (its train config's); an RGB-only run's depth and normals
+    are not returned and its conditioning holds RGB only."""
+    b = batches.make_batch(batches.collate([item], modalities), codec)
     text = text_encoder([prompt(item["instruction"], item["embodiment"])])
     z = sample(model, schedule, b.cond[:, :1], item["rgb"].shape[0], text, seed=seed, steps=steps,
                guidance=guidance)
-    return _arrays(batches.decode(codec, z))
+    arrays = _arrays(batches.decode(codec, z))
+    return {m: arrays[m] for m in batches.check_modalities(modalities)}
 
 
 def copy_first_frame(item: dict) -> dict[str, np.ndarray]:

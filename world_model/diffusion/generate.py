@@ -54,6 +54,11 @@ def load_run(run: Path, weights: str = "ema"):
     return model.eval(), Schedule(train_cfg["objective"]), make_codec(config["codec"]), text, train_cfg, ckpt
 
 
+def run_modalities(train_cfg: dict) -> tuple[str, ...]:
+    """What a run learnt (runs from before the option learnt all three)."""
+    return tuple(train_cfg.get("modalities", batches.MODALITIES))
+
+
 def first_frame(image: Path, depth: Path | None, normal: Path | None, size: tuple[int, int]) -> dict:
     """The loader-like item of the first frame, resized to the run's size."""
     import cv2
@@ -93,11 +98,11 @@ def generate(run: Path, image: Path, instruction: str, out: Path, embodiment: st
     H, W, F = cfg["height"], cfg["width"], frames or cfg["frames"]
     item = first_frame(image, depth, normal, (H, W))
     item.update(instruction=instruction, embodiment=embodiment)
-    b = batches.make_batch(batches.collate([item]), codec)
+    b = batches.make_batch(batches.collate([item], run_modalities(cfg)), codec)
     text = text_encoder([prompt(instruction, embodiment)])
     z = sample(model, schedule, b.cond[:, :1], F, text, seed=seed, steps=steps, guidance=guidance)
     video = batches.decode(codec, z)[0]                                     # [F, 9, H, W]
-    episode = _episode(video, instruction, embodiment, image.stem, H, W)
+    episode = _episode(video, instruction, embodiment, image.stem, H, W, run_modalities(cfg))
     description = {"model": "tesseract_rgbdn", "run": str(run), "checkpoint": ckpt.name, "seed": seed,
                    "prompt": prompt(instruction, embodiment), "image": image.name,
                    "given": {"depth": depth is not None, "normal": normal is not None}}
@@ -109,7 +114,8 @@ def generate(run: Path, image: Path, instruction: str, out: Path, embodiment: st
     return out
 
 
-def _episode(video: torch.Tensor, instruction: str, embodiment: str, name: str, H: int, W: int):
+def _episode(video: torch.Tensor, instruction: str, embodiment: str, name: str, H: int, W: int,
+             modalities=batches.MODALITIES):
     from dataengine.episode import CameraClip, Episode
     from dataengine.geometry import intrinsics_from_fov
 
@@ -117,10 +123,12 @@ def _episode(video: torch.Tensor, instruction: str, embodiment: str, name: str, 
     rel = M.image_to_relative_depth(video[None, :, 3:6])[0, :, 0].numpy().astype(np.float32)
     normal = M.image_to_normals(video[None, :, 6:9])[0].permute(0, 2, 3, 1).numpy().astype(np.float32)
     T = rgb.shape[0]
+    rel = rel if "depth" in modalities else None              # an RGB-only run predicts RGB only
+    normal = normal if "normal" in modalities else None
     cam = CameraClip("generated", rgb, intrinsics_from_fov(W, H, FOV_DEG), np.tile(np.eye(4), (T, 1, 1)),
-                     depth=rel, depth_kind="relative", normal=normal, valid=np.ones(rel.shape, bool),
-                     provenance={"rgb": {"name": "tesseract_rgbdn"}, "depth": {"name": "tesseract_rgbdn"},
-                                 "normal": {"name": "tesseract_rgbdn"}})
+                     depth=rel, depth_kind="relative", normal=normal,
+                     valid=None if rel is None else np.ones(rel.shape, bool),
+                     provenance={m: {"name": "tesseract_rgbdn"} for m in modalities})
     safe = "".join(c if c.isalnum() or c in "-_" else "-" for c in name)[:40] or "image"
     return Episode(f"gen-{safe}", "generated", 0, 8.0, instruction, embodiment, [cam],
                    extra={"intrinsics": f"assumed: vertical fov_deg={FOV_DEG}"})
@@ -136,11 +144,15 @@ def _preview(path: Path, cam) -> None:
     from dataengine.geometry import normals_to_opengl
 
     T, H, W = cam.rgb.shape[:3]
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 8.0, (3 * W, H))
+    panels = 1 + (cam.depth is not None) + (cam.normal is not None)     # an RGB-only run: RGB alone
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 8.0, (panels * W, H))
     for t in range(T):
-        grey = np.repeat(((1 - cam.depth[t]) * 255).astype(np.uint8)[..., None], 3, axis=2)
-        frame = np.concatenate([cam.rgb[t], grey, normals_to_rgb(normals_to_opengl(cam.normal[t]))], axis=1)
-        writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+        frame = [cam.rgb[t]]
+        if cam.depth is not None:
+            frame.append(np.repeat(((1 - cam.depth[t]) * 255).astype(np.uint8)[..., None], 3, axis=2))
+        if cam.normal is not None:
+            frame.append(normals_to_rgb(normals_to_opengl(cam.normal[t])))
+        writer.write(cv2.cvtColor(np.concatenate(frame, axis=1), cv2.COLOR_RGB2BGR))
     writer.release()
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from dataengine.errors import InputError
 
 from .evaluate import predict
-from .generate import load_run
+from .generate import load_run, run_modalities
 from .sample import Guidance
 
 
@@ -36,7 +36,8 @@ def sample_clips(run: Path, data: str, out: Path, keys=None, samples: int | None
         if wanted and item["key"] not in wanted:
             continue
         for seed in seeds:
-            pred = predict(model, schedule, codec, text, item, seed=seed, steps=steps, guidance=guidance)
+            pred = predict(model, schedule, codec, text, item, seed=seed, steps=steps, guidance=guidance,
+                           modalities=run_modalities(cfg))
             episodes.append(_episode(item, pred, seed))
         if samples is not None and len(episodes) >= samples * len(seeds):
             break
@@ -55,10 +56,12 @@ def _episode(item: dict, pred: dict, seed: int):
 
     T = pred["rgb"].shape[0]
     pose = np.repeat(item["T_world_cam"][:1].numpy().astype(np.float64), T, axis=0)
+    depth = pred["depth"].astype(np.float32) if "depth" in pred else None   # an RGB-only run: RGB only
+    normal = pred["normal"].astype(np.float32) if "normal" in pred else None
     cam = CameraClip(str(item["camera"]), pred["rgb"], item["K"].numpy().astype(np.float64), pose,
-                     depth=pred["depth"].astype(np.float32), depth_kind="relative",
-                     normal=pred["normal"].astype(np.float32), valid=np.ones(pred["depth"].shape, bool),
-                     provenance={m: {"name": "tesseract_rgbdn"} for m in ("rgb", "depth", "normal")})
+                     depth=depth, depth_kind="relative", normal=normal,
+                     valid=None if depth is None else np.ones(depth.shape, bool),
+                     provenance={m: {"name": "tesseract_rgbdn"} for m in pred})
     safe = "".join(c if c.isalnum() or c in "-_" else "-" for c in str(item["key"]))
     return Episode(f"{safe}-s{seed}", "sampled", seed, float(item["fps"]) or 8.0, str(item["instruction"]),
                    str(item["embodiment"]), [cam], extra={"clip": str(item["key"]), "seed": seed})

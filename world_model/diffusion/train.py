@@ -44,6 +44,7 @@ class TrainConfig:
     ema: float = 0.99
     text_dropout: float = 0.1
     objective: str = "residual"
+    modalities: tuple[str, ...] = ("rgb", "depth", "normal")   # ("rgb",): the RGB-only twin (Table 2)
     checkpoint_every: int = 100
     seed: int = 0
     vae: str | None = None          # a local AutoencoderKLCogVideoX folder (full-size presets)
@@ -68,6 +69,7 @@ class Trainer:
         if mcfg.latent_channels != self.codec.channels:
             raise InputError(f"preset {cfg.preset!r} has {mcfg.latent_channels} latent channels, the codec "
                              f"{self.codec.describe()['name']} gives {self.codec.channels}")
+        batches.check_modalities(cfg.modalities)
         torch.manual_seed(cfg.seed)
         self.model = RGBDNTransformer(mcfg)
         self.schedule = Schedule(cfg.objective)
@@ -107,7 +109,7 @@ class Trainer:
         # rank 0 of 1 on every rank: each rank reads the global batch and trains on its slice, so a
         # run's samples, noise and losses do not depend on the number of ranks.
         default = (self.cfg.height, self.cfg.width, self.cfg.frames)
-        members = [open_dataset(p, split="train", modalities=list(batches.MODALITIES),
+        members = [open_dataset(p, split="train", modalities=list(self.cfg.modalities),
                                 num_frames=(s or default)[2], resize=tuple((s or default)[:2]),
                                 shuffle=True, seed=self.cfg.seed, rank=0, world_size=1)
                    for p, s in zip(paths, sizes)]
@@ -123,7 +125,7 @@ class Trainer:
         while True:
             ds.set_epoch(self.epoch)
             loader = DataLoader(ds, batch_size=None)
-            for i, batch in enumerate(batches.bucket_batches(loader, self.cfg.batch_size)):
+            for i, batch in enumerate(batches.bucket_batches(loader, self.cfg.batch_size, self.cfg.modalities)):
                 if i < self.batch_in_epoch:
                     continue            # resuming mid-epoch: these were trained on already
                 self.batch_in_epoch = i + 1
@@ -398,6 +400,9 @@ def add_arguments(p) -> None:
     p.add_argument("--rrd", type=Path, help="also log loss curves to this rerun .rrd recording")
     p.add_argument("--vae", help="a local AutoencoderKLCogVideoX folder (latents for full-size presets)")
     p.add_argument("--t5", help="a local T5 encoder folder (text for the paper preset)")
+    p.add_argument("--modalities", nargs="+", choices=batches.MODALITIES,
+                   help="what the model learns (default all three; `rgb`: the RGB-only twin that Table 2's "
+                   "post-hoc estimation baseline uses)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -408,7 +413,9 @@ def run(args) -> int:
         raise InputError(f"--max-steps must be at least 1, got {args.max_steps}")
     cfg = TRAIN_PRESETS[args.preset]
     overrides = {k: v for k, v in (("batch_size", args.batch_size), ("seed", args.seed), ("vae", args.vae),
-                                   ("t5", args.t5)) if v is not None}
+                                   ("t5", args.t5),
+                                   ("modalities", args.modalities and batches.check_modalities(args.modalities)))
+                 if v is not None}
     if overrides.get("batch_size", 1) < 1:
         raise InputError(f"--batch-size must be at least 1, got {args.batch_size}")
     data = args.data[0] if len(args.data) == 1 else args.data

@@ -182,3 +182,30 @@ def test_a_mixture_at_two_sizes_trains_on_homogeneous_batches(built_dataset, tmp
     assert main(["train", str(built_dataset), str(built_dataset), "--out", str(tmp_path / "m2"),
                  "--max-steps", "1", "--sizes", "16x16"]) == 2
     assert "--sizes" in capsys.readouterr().err
+
+
+def test_an_rgb_only_run_learns_and_predicts_rgb_alone(built_dataset, tmp_path, capsys):
+    """The RGB-only twin of Table 2's post-hoc estimation baseline: no depth or normal loss, no
+    depth or normal conditioning, and its samples hold RGB only."""
+    from dataclasses import replace
+
+    from dataengine import open_dataset
+    from world_model.cli import main
+    from world_model.diffusion.evaluate import predict
+    from world_model.diffusion.generate import load_run
+
+    rows = train(str(built_dataset), tmp_path / "rgb", replace(CFG, modalities=("rgb",)), max_steps=2,
+                 progress=False)
+    assert all(r["rgb"] > 0 and r["depth"] == 0 and r["normal"] == 0 for r in rows)
+    model, schedule, codec, text, cfg, _ = load_run(tmp_path / "rgb")
+    assert cfg["modalities"] == ["rgb"]
+    item = next(iter(open_dataset(str(built_dataset), num_frames=5, resize=(16, 16))))
+    pred = predict(model, schedule, codec, text, item, steps=2, modalities=cfg["modalities"])
+    assert set(pred) == {"rgb"} and pred["rgb"].shape == (5, 16, 16, 3)
+    assert main(["sample", str(tmp_path / "rgb"), str(built_dataset), "--samples", "1", "--steps", "2",
+                 "--no-guidance", "--out", str(tmp_path / "s")]) == 0
+    sampled = next(iter(open_dataset(tmp_path / "s")))
+    assert "rgb" in sampled and "depth" not in sampled and "normal" not in sampled
+    assert main(["train", str(built_dataset), "--out", str(tmp_path / "x"), "--max-steps", "1",
+                 "--modalities", "depth"]) == 2
+    assert "expected rgb" in capsys.readouterr().err
