@@ -1,20 +1,31 @@
 """RGB-DN videos laid out side by side, as TesserAct publishes its outputs (and as
-`world-model generate` previews them): [RGB | depth shown as 1 - relative depth, near bright |
-normals as (n + 1) / 2 in OpenGL axes], each panel a third of the frame's width. The source type
-`rgbdn_video` reads them as episodes (a type of its own, so `video` recipes keep their identity).
+`world-model generate` writes them): [RGB | depth shown as 1 - relative depth, near bright |
+normals as (n + 1) / 2 in OpenGL axes], each panel a third of the frame's width (TesserAct's
+results: 1920x480, three 640x480 panels).
+
+The source type `rgbdn_video` reads them as episodes; `tesseract` is the same source under the
+name of the model whose layout it is (one class, registered twice in pyproject.toml: the layout
+is exactly TesserAct's, so there is nothing to preset). A type of its own, so `video` recipes keep
+their identity. Conventions are converted to ours (relative depth with 0 = near, normals in the
+OpenCV camera frame) and provenance records what they were. `join_rgbdn` / `write_rgbdn_video`
+write the layout (the inverse of `split_rgbdn`).
 """
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 
 from ..errors import InputError
-from ..geometry import normals_from_opengl
+from ..geometry import normals_from_opengl, normals_to_opengl
 from .inputs import InputItem
 from .real_clip import make_camera_clip
 from .video import VideoSource
 
 MIN_NORMAL = 0.5   # panel colours whose (2c - 1) is shorter than this are no normal (black, codec noise)
+LAYOUT = "rgb | 1 - relative depth (near bright) | (n + 1) / 2 opengl"
 
 
 def split_rgbdn(frames: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -33,13 +44,39 @@ def split_rgbdn(frames: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray,
     return rgb, depth, normals_from_opengl(n).astype(np.float32)
 
 
+def join_rgbdn(rgb: np.ndarray, relative_depth: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """(rgb [T, H, W, 3] uint8, relative depth [T, H, W] in [0, 1] with 0 = near, OpenCV normals
+    [T, H, W, 3]) -> uint8 [T, H, 3W, 3] in TesserAct's layout (rounded: split_rgbdn inverts it
+    to half a grey level)."""
+    near_bright = np.round((1.0 - np.clip(relative_depth, 0, 1)) * 255).astype(np.uint8)
+    grey = np.repeat(near_bright[..., None], 3, axis=-1)
+    colour = np.round((np.clip(normals_to_opengl(normal), -1, 1) + 1) * 127.5).astype(np.uint8)
+    return np.concatenate([rgb.astype(np.uint8), grey, colour], axis=2)
+
+
+def write_rgbdn_video(path: Path, frames: np.ndarray, fps: float, crf: int = 12) -> Path:
+    """H.264 MP4 of side-by-side frames, written under a temporary name and renamed."""
+    from ..codecs import encode_h264
+
+    data = encode_h264(frames, fps, crf=crf)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+    return path
+
+
 class RGBDNVideoSource(VideoSource):
     """Side-by-side RGB-DN video files as episodes with RGB, relative depth (0 = near) and normals;
-    the parameters of the `video` source (resampling, resize/crop, instructions, intrinsics)."""
+    the parameters of the `video` source (resampling, resize/crop, instructions, intrinsics of one
+    panel)."""
 
     def camera_clip(self, frames: np.ndarray, item: InputItem):
         rgb, depth, normal = split_rgbdn(frames, item.name)
-        given = {"name": "rgbdn_side_by_side_video", "file": item.name}
+        given = {"name": "rgbdn_side_by_side_video", "file": item.name, "layout": LAYOUT}
+        depth_prov = {**given, "params": {"panel": 1, "stored_as": "1 - relative (near bright)",
+                                          "kind": "relative"}}
+        normal_prov = {**given, "params": {"panel": 2, "stored_as": "(n + 1) / 2", "convention": "opengl",
+                                           "converted_to": "opencv"}}
         return make_camera_clip(self.params.camera, rgb, self.params, item.name, depth=depth,
-                                depth_kind="relative", depth_provenance=given, normal=normal,
-                                normal_provenance=given)
+                                depth_kind="relative", depth_provenance=depth_prov, normal=normal,
+                                normal_provenance=normal_prov)
