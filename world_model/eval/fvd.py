@@ -139,3 +139,12 @@ class FVDSet:
             out[method] = frechet_distance(np.stack(f), real) if min(len(f), len(real)) >= 2 \
                 else "skipped: fewer than 2 videos"
         return out
+
+
+def summary_line(scores: dict) -> str:
+    """One line: each method's FVD against the true clips, or why FVD was skipped."""
+    if "videos" not in scores:
+        return f"FVD {scores['status']}"
+    vals = ", ".join(f"{m} {v:.1f}" if isinstance(v, float) else f"{m} {v}" for m, v in scores.items()
+                     if m not in ("status", "videos"))
+    return f"FVD ({scores['status']}, against {scores['videos']} true clips): {vals}"
