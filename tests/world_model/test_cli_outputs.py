@@ -1,6 +1,7 @@
 """`world-model reconstruct` into a folder an earlier run wrote: the earlier run's clips and
-summary.json are removed when a run starts, summary.json is written last, so the folder never
-claims clips that this run did not write, and a killed run leaves no summary.json at all."""
+summary.json are removed when a run starts; summary.json is rewritten as each clip's files are
+complete and says "complete": true at the end, so the folder never claims clips that this run did
+not write, and a killed run leaves a true partial summary."""
 
 import json
 import signal
@@ -55,29 +56,42 @@ def slow_dataset(tmp_path_factory):
     return _build(tmp_path_factory.mktemp("wmslow") / "ds", 6, 16, 72, 96, ["front"])
 
 
-def test_killed_run_leaves_no_summary(slow_dataset, tmp_path):
-    from dataengine import open_dataset
+def _summary(out):
+    try:
+        return json.loads((out / "summary.json").read_text())
+    except (FileNotFoundError, json.JSONDecodeError):   # not written yet (never half-written: renamed)
+        return None
 
-    keys = [it["key"] for it in open_dataset(slow_dataset, modalities=["depth"])]
+
+def test_killed_run_leaves_a_true_partial_summary(dataset, slow_dataset, tmp_path):
     out = tmp_path / "rec"
-    assert main(["reconstruct", str(slow_dataset), "--out", str(out), "--samples", "1", "--no-ply"]) == 0
-    assert (out / "summary.json").exists()
-    proc = subprocess.Popen([sys.executable, "-m", "world_model.cli", "reconstruct", str(slow_dataset),
+    assert main(["reconstruct", str(slow_dataset), "--out", str(out), "--samples", "1", "--no-ply",
+                 "--frames", "0:2"]) == 0
+    assert _summary(out)["complete"] is True
+    proc = subprocess.Popen([sys.executable, "-m", "world_model.cli", "reconstruct", str(dataset),
                              "--out", str(out), "--no-ply"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while proc.poll() is None and time.time() < deadline:
-        if (out / keys[1] / "depth.npy").exists():      # mid-way: the second clip is written
+        got = _summary(out)
+        # The earlier run's complete summary goes first; then one clip is done, more to come.
+        if got is not None and not got["complete"] and len(got["clips"]) >= 1:
             proc.send_signal(signal.SIGKILL)
             break
         time.sleep(0.002)
     assert proc.wait() == -signal.SIGKILL, "the run finished before it could be killed"
-    assert not (out / "summary.json").exists()           # nothing claims the run completed
+    got = _summary(out)
+    assert got["complete"] is False and 1 <= len(got["clips"]) < 8
+    for key, clip in got["clips"].items():                  # every listed clip is complete on disk
+        import numpy as np
+        assert np.load(out / key / "depth.npy").shape[0] == clip["frames"] == len(clip["seconds_per_frame"])
     assert not list(out.glob(".summary.json.*"))
+    assert len(set(_clip_folders(out)) - set(got["clips"])) <= 1   # at most the clip being written
 
 
-def test_a_rejected_run_creates_no_output(tmp_path):
-    """Relative depth without --near/--far is refused before --out exists."""
+def test_a_rejected_run_creates_no_output(tmp_path, capsys):
+    """Bad --near/--far, or a first clip that cannot be solved (8x8 frames: too small for DIS flow),
+    are refused before --out exists."""
     import numpy as np
 
     from dataengine.episode import CameraClip, Episode
@@ -90,15 +104,43 @@ def test_a_rejected_run_creates_no_output(tmp_path):
                      np.tile(np.eye(4), (T, 1, 1)), depth=np.full((T, H, W), 0.5, np.float32), depth_kind="relative",
                      normal=normal)
     data = write_episodes([Episode("e-000000", "e", 0, 10.0, "", "", [cam])], tmp_path / "ds", "t")
-    assert main(["reconstruct", str(data), "--out", str(tmp_path / "out")]) == 2
-    assert not (tmp_path / "out").exists()
+    for opts, said in ((["--near", "2", "--far", "1"], "--near"), (["--far", "-1"], "--far"), ([], "DIS")):
+        assert main(["reconstruct", str(data), "--out", str(tmp_path / "out"), *opts]) == 2
+        assert not (tmp_path / "out").exists()
+        assert said in capsys.readouterr().err
 
 
 def test_frames_and_size_are_chosen(slow_dataset, tmp_path):
-    import json
-
     assert main(["reconstruct", str(slow_dataset), "--out", str(tmp_path / "r"), "--samples", "1",
-                 "--num-frames", "3", "--resize", "16", "20", "--no-ply"]) == 0
+                 "--num-frames", "3", "--resize", "36", "40", "--no-ply"]) == 0
     clip = next(iter(json.loads((tmp_path / "r" / "summary.json").read_text())["clips"].values()))
-    assert (clip["frames"], clip["height"], clip["width"]) == (3, 16, 20)
+    assert (clip["frames"], clip["height"], clip["width"]) == (3, 36, 40)
+    assert clip["frame_indices"] == [0, 8, 15]      # the loader's rule: rint(linspace(0, T - 1, N))
     assert main(["reconstruct", str(slow_dataset), "--out", str(tmp_path / "x"), "--num-frames", "0"]) == 2
+
+
+def test_frames_select_per_clip_and_summary_has_per_frame_figures(dataset, tmp_path, capsys):
+    out = tmp_path / "f"
+    assert main(["reconstruct", str(dataset), "--out", str(out), "--samples", "1", "--no-ply",
+                 "--frames", "1:6:2"]) == 0
+    assert "frame/s" in capsys.readouterr().err or "s/frame" in capsys.readouterr().err
+    got = _summary(out)
+    (clip,) = got["clips"].values()
+    assert got["complete"] is True and clip["frame_indices"] == [1, 3, 5] and clip["frames"] == 3
+    assert len(clip["seconds_per_frame"]) == len(clip["iterations_per_frame"]) == 3
+    assert all(i >= 1 for i in clip["iterations_per_frame"])
+    assert clip["flow"] == "dis"              # this dataset stores no flow (frame_select's test: stored)
+    assert main(["reconstruct", str(dataset), "--out", str(out), "--samples", "1", "--no-ply",
+                 "--frames", "2,3"]) == 0
+    (clip,) = _summary(out)["clips"].values()
+    assert clip["frame_indices"] == [2, 3] and "flow_note" not in clip
+
+
+@pytest.mark.parametrize("opts", [["--frames", "0:9:0"], ["--frames", "3,1"], ["--frames", "a"],
+                                  ["--frames", "0,99"], ["--frames", "0:2", "--num-frames", "2"],
+                                  ["--num-frames", "99"]])
+def test_bad_frame_selection_is_refused_before_any_output(dataset, tmp_path, capsys, opts):
+    assert main(["reconstruct", str(dataset), "--out", str(tmp_path / "x"), *opts]) == 2
+    assert not (tmp_path / "x").exists()
+    err = capsys.readouterr().err
+    assert "--frames" in err or "--num-frames" in err

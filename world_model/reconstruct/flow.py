@@ -18,7 +18,11 @@ def dis_flow(src_rgb: np.ndarray, dst_rgb: np.ndarray) -> np.ndarray:
     dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
     a = cv2.cvtColor(src_rgb, cv2.COLOR_RGB2GRAY)
     b = cv2.cvtColor(dst_rgb, cv2.COLOR_RGB2GRAY)
-    return dis.calc(a, b, None).astype(np.float32)
+    try:
+        return dis.calc(a, b, None).astype(np.float32)
+    except cv2.error as exc:   # e.g. frames too small for its patch pyramid
+        raise ValueError(f"DIS optical flow failed on {a.shape[0]}x{a.shape[1]} frames "
+                         f"({str(exc).strip().splitlines()[-1]})") from None
 
 
 def sample(image: np.ndarray, flow: np.ndarray, interpolation=cv2.INTER_LINEAR) -> np.ndarray:

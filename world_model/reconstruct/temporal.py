@@ -86,7 +86,7 @@ def reconstruct_clip(rgb, depth, normal, K, T_world_cam, flow=None, flow_backwar
                      depth_kind="metric",
                      preset="rlbench", near=None, far=None, reference_depth=None,
                      valid=None, use_consistency=True, use_regularisation=True,
-                     make_points=True, **solver) -> ClipResult:
+                     make_points=True, on_frame=None, **solver) -> ClipResult:
     """Refine a clip's depth with normals and flow, and build its 4D point cloud.
 
     rgb [T,H,W,3] uint8; depth [T,H,W] of depth_kind ("metric", "relative", "disparity": see
@@ -95,7 +95,8 @@ def reconstruct_clip(rgb, depth, normal, K, T_world_cam, flow=None, flow_backwar
     (t -> t+1), flow_backward [T,H,W,2] backward flow (t -> t-1; used as it is when given), or
     neither for DIS flow on the RGB. Forward flow is inverted by z-buffered splatting with the
     given depth; pixels without a previous-frame counterpart get no consistency term.
-    preset: "rt1", "bridge", "rlbench" or weights.
+    preset: "rt1", "bridge", "rlbench" or weights. on_frame(i, seconds, iterations) is called after
+    each frame (progress).
     """
     _check_clip(rgb, depth, normal, K, T_world_cam)
     w = get_preset(preset)
@@ -114,9 +115,11 @@ def reconstruct_clip(rgb, depth, normal, K, T_world_cam, flow=None, flow_backwar
         out.depth[i], its = refine_frame(normal[i], ok_all[i], K, np.where(ok_all[i], given_all[i], 1.0),
                                          lam, target, w, **solver)
         out.iterations.append(its)
-        out.seconds_per_frame.append(time.perf_counter() - t0)
         if make_points:
             p, c = frame_points(out.depth[i], K, T_world_cam[i], rgb[i])
             out.points.append(p)
             out.colors.append(c)
+        out.seconds_per_frame.append(time.perf_counter() - t0)
+        if on_frame is not None:
+            on_frame(i, out.seconds_per_frame[-1], its)
     return out
