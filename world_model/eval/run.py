@@ -23,6 +23,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, help="sampling steps (default 50)")
     p.add_argument("--json", type=Path, required=True, help="write every row and the means here")
     p.add_argument("--report", type=Path, help="a folder for the Markdown table and videos")
+    b = p.add_argument_group("Table 2 baselines (table2.py; the same clips and seeds as the model)")
+    b.add_argument("--rgb-only", type=Path, help="the RGB-only twin's run (world-model train --modalities rgb): "
+                   "its samples with depth and normals from the estimators below")
+    b.add_argument("--estimator", type=Path, help="a trained frame-estimator folder: the offline stand-in for "
+                   "the estimators not given by weights (eval/baselines/frame_estimator.py)")
+    b.add_argument("--depth-weights", help="a local Depth Anything (transformers) or Marigold depth folder")
+    b.add_argument("--normal-weights", help="a local Marigold normals folder")
+    b.add_argument("--pointe", type=Path, help="a trained 4D Point-E run (world_model.pointe): its Chamfer L1")
+    b.add_argument("--refine", choices=["none", "bini"], default="none",
+                   help="point clouds from depth refined by BiNI with the predicted normals (default none)")
 
 
 def run(args) -> int:
@@ -30,9 +40,12 @@ def run(args) -> int:
         raise InputError("--table 3 (novel views from monocular video) is not built yet; --table 2 is")
     if args.samples_per_clip < 1 or (args.clips is not None and args.clips < 1):
         raise InputError("--samples-per-clip and --clips must be at least 1")
-    from .table2 import evaluate_table2
+    from .table2 import Baselines, evaluate_table2
 
-    result = evaluate_table2(args.run, args.data, args.split, args.samples_per_clip, args.clips, args.steps)
+    extra = Baselines.build(args.rgb_only, args.estimator, args.depth_weights, args.normal_weights, args.pointe,
+                            args.refine)
+    result = evaluate_table2(args.run, args.data, args.split, args.samples_per_clip, args.clips, args.steps,
+                             extra=extra, progress=True)
     videos = result.pop("_videos")
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(result, indent=1, default=float))

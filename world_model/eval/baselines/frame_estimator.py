@@ -1,0 +1,166 @@
+"""The offline stand-in for the paper's post-hoc estimators (RollingDepth / Marigold): a small per-frame
+RGB -> depth + normals U-Net trained on the same training shards as the world model, with the same
+budget (the same optimizer steps over batches of the same clips).
+
+Why a trained stand-in: Depth Anything and Marigold need weights that are not on this machine; the
+geometric estimators (normals from metric depth) need the depth that the RGB-only model does not
+give. Trained in-domain on exact PyBullet depth and normals, it is, if anything, a kinder estimator
+than a general-purpose one would be on these renders.
+
+Losses: depth is affine-invariant as Depth Anything / Marigold are (MiDaS's scale-and-shift-invariant
+loss: per frame, the least-squares scale and shift of the prediction onto the true depth normalised
+to [0, 1], then L1); normals: 1 - cosine on pixels with a true normal. Its depth comes out per frame
+up to an affine map; `estimate` aligns each frame to the previous one and maps the clip to [0, 1]
+(dataengine.estimators.temporal, as the learned estimators do): relative depth, 0 = near.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from dataengine.errors import InputError
+
+
+@dataclass(frozen=True)
+class FrameEstimatorConfig:
+    clip_frames: int = 9
+    height: int = 32
+    width: int = 32
+    batch_size: int = 4            # clips per step (every frame of each), as the world model's batch
+    channels: int = 24
+    lr: float = 1e-3
+    seed: int = 0
+
+
+def _block(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, 1), nn.SiLU(), nn.Conv2d(cout, cout, 3, 1, 1), nn.SiLU())
+
+
+class FrameNet(nn.Module):
+    """[N, 3, H, W] RGB in [-1, 1] -> ([N, H, W] affine-invariant depth, [N, 3, H, W] unit normals)."""
+
+    def __init__(self, c: int = 24):
+        super().__init__()
+        self.e1, self.e2, self.e3 = _block(3, c), _block(c, 2 * c, 2), _block(2 * c, 4 * c, 2)
+        self.d2, self.d1 = _block(6 * c, 2 * c), _block(3 * c, c)
+        self.head = nn.Conv2d(c, 4, 1)
+
+    def forward(self, x: torch.Tensor):
+        a = self.e1(x)
+        b = self.e2(a)
+        c = self.e3(b)
+        up = lambda t, ref: F.interpolate(t, size=ref.shape[-2:], mode="bilinear", align_corners=False)  # noqa: E731
+        h = self.d1(torch.cat([up(self.d2(torch.cat([up(c, b), b], 1)), a), a], 1))
+        out = self.head(h)
+        return out[:, 0], F.normalize(out[:, 1:], dim=1, eps=1e-6)
+
+
+def ssi_l1(pred: torch.Tensor, depth: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Scale-and-shift-invariant L1 per frame (MiDaS) against depth normalised to [0, 1] per frame."""
+    losses = []
+    for p, d, m in zip(pred, depth, valid):
+        if m.sum() < 2:
+            continue
+        d = d[m]
+        target = (d - d.min()) / (d.max() - d.min()).clamp_min(1e-6)
+        x = p[m]
+        A = torch.stack([x, torch.ones_like(x)], 1)
+        st = torch.linalg.lstsq(A, target[:, None]).solution            # differentiable closed form
+        losses.append((A @ st)[:, 0].sub(target).abs().mean())
+    return torch.stack(losses).mean() if losses else pred.sum() * 0
+
+
+def normal_loss(pred: torch.Tensor, normal: torch.Tensor) -> torch.Tensor:
+    ok = normal.norm(dim=1) > 0.5
+    cos = (pred * normal).sum(1)
+    return (1 - cos[ok]).mean() if ok.any() else pred.sum() * 0
+
+
+def _frames(items: list[dict]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    rgb = torch.cat([i["rgb"] for i in items]).float() / 127.5 - 1
+    depth = torch.cat([i["depth"][:, 0] for i in items]).float()
+    normal = torch.cat([i["normal"] for i in items]).float()
+    return rgb, depth, normal
+
+
+def load_training_clips(data, cfg: FrameEstimatorConfig) -> list[dict]:
+    from dataengine import open_dataset
+
+    ds = open_dataset(str(data), split="train", modalities=["rgb", "depth", "normal"],
+                      num_frames=cfg.clip_frames, resize=(cfg.height, cfg.width))
+    clips = [i for i in ds if "depth" in i and "normal" in i and i.get("depth_kind", "metric") == "metric"]
+    if not clips:
+        raise InputError(f"{data}: no training clips with metric depth and normals for the frame estimator")
+    return clips
+
+
+def train_frame_estimator(data, out: Path, cfg: FrameEstimatorConfig = FrameEstimatorConfig(),
+                          max_steps: int = 500, progress: bool = True) -> list[dict]:
+    """Train on DATA's train split; the checkpoint and metrics.jsonl go to the new folder OUT."""
+    from tqdm import tqdm
+
+    from dataengine.models.checkpoint import save_checkpoint
+
+    out = Path(out)
+    if (out / "checkpoints").exists():
+        raise InputError(f"{out}: holds a frame-estimator run already; choose another folder")
+    clips = load_training_clips(data, cfg)
+    torch.manual_seed(cfg.seed)
+    net, rng = FrameNet(cfg.channels), np.random.default_rng(cfg.seed)
+    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=1e-4)
+    out.mkdir(parents=True, exist_ok=True)
+    rows, t0 = [], time.perf_counter()
+    with open(out / "metrics.jsonl", "w") as log:
+        for step in tqdm(range(1, max_steps + 1), unit="step", desc="frame estimator", disable=not progress):
+            rgb, depth, normal = _frames([clips[i] for i in rng.integers(0, len(clips), cfg.batch_size)])
+            d, n = net(rgb)
+            ld, ln = ssi_l1(d, depth, depth > 0), normal_loss(n, normal)
+            opt.zero_grad(set_to_none=True)
+            (ld + ln).backward()
+            opt.step()
+            rows.append({"step": step, "depth": float(ld.detach()), "normal": float(ln.detach()),
+                         "seconds": round(time.perf_counter() - t0, 3)})
+            log.write(json.dumps(rows[-1]) + "\n")
+    save_checkpoint(out, max_steps, {"model": net.state_dict()},
+                    {"frame_estimator": asdict(cfg), "data": str(data),
+                     "parameters": sum(p.numel() for p in net.parameters())}, {"step": max_steps})
+    return rows
+
+
+class FrameEstimator:
+    """A trained stand-in, loaded from its folder: `estimate(rgb, K)` as the post-hoc path calls it."""
+
+    def __init__(self, folder: Path):
+        from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint
+
+        ckpt = latest_checkpoint(folder)
+        if ckpt is None:
+            raise InputError(f"{folder}: no frame-estimator checkpoint (train_frame_estimator or "
+                             "benchmarks/table2.py writes one)")
+        tensors, config, _ = load_checkpoint(ckpt, ("model",))
+        if "frame_estimator" not in config:
+            raise InputError(f"{ckpt}: not a frame-estimator checkpoint")
+        self.cfg = FrameEstimatorConfig(**config["frame_estimator"])
+        self.net = FrameNet(self.cfg.channels)
+        self.net.load_state_dict(tensors["model"])
+        self.net.eval()
+        self.identity = {"name": "frame_estimator (offline stand-in)", "checkpoint": str(ckpt),
+                         "parameters": config["parameters"]}
+
+    @torch.no_grad()
+    def estimate(self, rgb: np.ndarray, K: np.ndarray) -> dict:
+        from dataengine.estimators.temporal import align_windows, normalise_clip
+
+        d, n = self.net(torch.from_numpy(rgb).permute(0, 3, 1, 2).float() / 127.5 - 1)
+        d = d.numpy().astype(np.float64)
+        rel = normalise_clip(align_windows([(t, d[t:t + 1]) for t in range(len(d))], len(d)))
+        return {"depth": rel.astype(np.float64), "depth_kind": "relative",
+                "normal": n.permute(0, 2, 3, 1).numpy()}

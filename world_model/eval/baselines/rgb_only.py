@@ -1,0 +1,46 @@
+"""The RGB-only twin of the world model, sampled like the model (same clips, seeds, steps and
+guidance), with depth and normals from post-hoc estimators (posthoc.py) on its predicted frames.
+
+The twin is trained with `world-model train ... --modalities rgb`; at sampling time its first-frame
+depth and normal conditioning is zero (the loader item's depth and normals are withheld), as in its
+training (world_model.diffusion.evaluate.predict with the run's modalities), so it sees only the
+first RGB frame and the prompt.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from dataengine.errors import InputError
+
+
+class RGBOnlyBaseline:
+    def __init__(self, run: Path, estimators):
+        from world_model.diffusion.generate import load_run, run_modalities
+
+        self.model, self.schedule, self.codec, self.text, cfg, self.checkpoint = load_run(run)
+        self.modalities = run_modalities(cfg)
+        if self.modalities != ("rgb",):
+            raise InputError(f"{run}: the RGB-only baseline needs a run trained on RGB alone (world-model train "
+                             f"... --modalities rgb); this one learnt {', '.join(self.modalities)}")
+        self.size = (cfg["frames"], cfg["height"], cfg["width"])
+        self.run, self.estimators = run, estimators
+
+    def check_size(self, size: tuple[int, int, int]) -> None:
+        """The twin must sample the clips the model samples: the same frames, height and width."""
+        if self.size != tuple(size):
+            raise InputError(f"{self.run}: the RGB-only run has frames x height x width {self.size}, the "
+                             f"evaluated run {tuple(size)}: train the twin with the same preset and sizes")
+
+    def describe(self) -> dict:
+        return {"run": str(self.run), "checkpoint": self.checkpoint.name, "modalities": list(self.modalities),
+                "estimators": self.estimators.describe()}
+
+    def predict(self, item: dict, seed: int, steps: int | None) -> dict:
+        """{"rgb", "depth", "depth_kind", "normal"} for a loader item's clip."""
+        from world_model.diffusion.evaluate import predict
+
+        pred = predict(self.model, self.schedule, self.codec, self.text, item, seed=seed, steps=steps,
+                       modalities=self.modalities)
+        est = self.estimators.estimate(pred["rgb"], item["K"].numpy())
+        return {"rgb": pred["rgb"], **est}
