@@ -4,9 +4,14 @@ predicates, step by step (ManiSkill / Meta-World / RLBench-wrapper conventions).
 - `reset(seed=s)`: the recipe's randomisation for seed s (the same scene the PyBullet source
   builds for that seed), objects settled;
 - `step(action)`: the dataset's 7-DoF action [x, y, z, rx, ry, rz, gripper] (target end-effector
-  position in metres, world frame, axis-angle orientation, gripper 1 = closed) held as the robot's
-  command for one recorded frame (sim rate / fps physics steps), executed by the expert's own
-  low-level controller (Runner.step: operational-space IK targets, grasp attachment);
+  position in metres, world frame, axis-angle orientation, gripper 1 = closed). With
+  `control="keyframe"` (the default) the action is a waypoint, as the dataset stores it: the
+  expert's own executor (`Runner.execute`: a straight move with smooth timing until the pose is
+  reached, then the gripper change) drives there in one step, so replaying an episode's actions at
+  its keyframes reproduces it (benchmarks/keyframe_replay.py). With `control="frame"` the action is
+  held as the robot's command for one recorded frame (sim rate / fps physics steps), for policies
+  that act at the frame rate. Both go through the expert's low-level controller (Runner.step:
+  operational-space IK targets, grasp attachment);
 - observations: per chosen camera RGB, metric depth, normals (OpenCV camera frame), K and
   T_world_cam; the robot state (7 joints, 2 fingers, gripper flag) and a world-frame point cloud
   of `points` points sampled from all cameras' depth (background beyond `max_range` dropped);
@@ -32,6 +37,7 @@ from ..sources.pybullet.tasks import TASKS
 
 WORKSPACE_LOW = np.array([-1.0, -1.0, 0.0, -np.pi, -np.pi, -np.pi, 0.0], np.float32)
 WORKSPACE_HIGH = np.array([1.0, 1.0, 1.5, np.pi, np.pi, np.pi, 1.0], np.float32)
+CONTROLS = ("keyframe", "frame")
 
 
 class PyBulletTaskEnv(gym.Env):
@@ -39,9 +45,12 @@ class PyBulletTaskEnv(gym.Env):
 
     def __init__(self, task: str, cameras=("front",), height: int = 64, width: int = 64,
                  fps: float = 10.0, max_steps: int = 200, points: int = 1024, max_range: float = 2.5,
-                 normals: str = "depth", render_mode: str | None = None):
+                 normals: str = "depth", render_mode: str | None = None, control: str = "keyframe"):
         if task not in TASKS:
             raise ValueError(f"unknown task {task!r}; known: {', '.join(TASKS)}")
+        if control not in CONTROLS:
+            raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
+        self.control = control
         self.source = PyBulletSource(PyBulletSource.Params(tasks=[task], cameras=list(cameras), height=height,
                                                            width=width, fps=fps), name="env")
         self.task_name, self.camera_names = task, tuple(cameras)
@@ -83,12 +92,15 @@ class PyBulletTaskEnv(gym.Env):
         if a.shape != (7,) or not np.isfinite(a).all():
             raise ValueError(f"action must be 7 finite numbers [x, y, z, rx, ry, rz, gripper], got {a.shape}")
         run, robot = self.world.run, self.world.robot
-        closed = a[6] > 0.5
-        if closed != robot.gripper_closed:
-            robot.set_gripper(closed)
-        orn = Rotation.from_rotvec(a[3:6]).as_quat()
-        for _ in range(run.steps_per_frame):
-            run.step(a[:3], orn)
+        if self.control == "keyframe":
+            run.execute(a)
+        else:
+            closed = a[6] > 0.5
+            if closed != robot.gripper_closed:
+                robot.set_gripper(closed)
+            orn = Rotation.from_rotvec(a[3:6]).as_quat()
+            for _ in range(run.steps_per_frame):
+                run.step(a[:3], orn)
         self._steps += 1
         success = bool(self.world.task.success())
         truncated = self._steps >= self.max_steps and not success

@@ -4,6 +4,12 @@ Simulating and rendering are separated: the expert runs at the physics rate with
 every `steps_per_frame` steps the poses of all moving bodies are recorded. Only when the attempt
 passes its success predicate are the selected snapshots restored and rendered, so failed attempts
 (retried with another seed) cost no rendering.
+
+The program is a sequence of segments (a straight move, a gripper change); where each ends, the
+runner records a waypoint: the commanded end-effector pose and gripper state the segment reaches
+(holds extend the segment before them). Waypoints are the episode's keyframes (keyframes.py), and
+`execute` is the one controller that drives the robot to a waypoint, for the expert's data and for
+anything replaying or predicting them (the Gymnasium environment's `step`).
 """
 
 from __future__ import annotations
@@ -25,8 +31,14 @@ class Snapshot:
     gripper_closed: bool
     ee: np.ndarray              # [4,4] world <- grasp target
     hand: tuple                 # (pos, orn) of the hand link (wrist camera mount)
-    target: np.ndarray          # [7] commanded pose: position, axis-angle, gripper (the action)
+    target: np.ndarray          # [7] this step's command: position, axis-angle, gripper
+    waypoint: np.ndarray        # [7] where the segment in force ends (same layout): the action
     bodies: dict                # uid -> (pos, orn, [joint positions])
+
+
+# The keyframe executor's timing: slower than the expert's free moves, as slow as its careful drags
+# (handles, tools), so that one law serves every segment; a pose already reached costs MIN_SECONDS.
+EXEC_SPEED, EXEC_ANG_SPEED = 0.15, 1.2      # m/s, rad/s
 
 
 class Runner:
@@ -38,6 +50,9 @@ class Runner:
         self.t = 0
         self.record = True
         self._moving = None             # bodies that can move (fixed lazily: after the scene is built)
+        self.waypoint = self._command()  # [7] the end of the segment in force
+        self.waypoints: list[np.ndarray] = []   # recorded segment ends, in order
+        self.waypoint_ends: list[int] = []       # the step index just after each one's segment
 
     # -- low level ---------------------------------------------------------------------------
     def step(self, pos=None, orn=None) -> None:
@@ -56,10 +71,30 @@ class Runner:
         pos, orn = r.ee_pose()
         ee = np.eye(4)
         ee[:3, :3], ee[:3, 3] = Rotation.from_quat(orn).as_matrix(), pos
-        target = np.concatenate([r.target_pos, Rotation.from_quat(r.target_orn).as_rotvec(),
-                                 [float(r.gripper_closed)]])
         return Snapshot(self.t, r.joints(), r.joint_velocities(), r.gripper_closed, ee,
-                        r.hand_pose(), target, body_states(self.cid, self.moving()))
+                        r.hand_pose(), self._command(), self.waypoint.copy(),
+                        body_states(self.cid, self.moving()))
+
+    def _command(self, pos=None, orn=None, closed=None) -> np.ndarray:
+        r = self.robot
+        pos = r.target_pos if pos is None else pos
+        orn = r.target_orn if orn is None else orn
+        closed = r.gripper_closed if closed is None else closed
+        return np.concatenate([pos, Rotation.from_quat(orn).as_rotvec(), [float(closed)]])
+
+    # -- waypoints ---------------------------------------------------------------------------
+    def _begin(self, pos, orn, closed) -> None:
+        """A segment towards (pos, orn, closed) starts; the same command again extends the last one."""
+        w = self._command(pos, orn, closed)
+        if not (self.waypoints and np.allclose(w, self.waypoints[-1], atol=1e-9)):
+            self.waypoint = w
+            if self.record:
+                self.waypoints.append(w)
+                self.waypoint_ends.append(self.t)
+
+    def _end(self) -> None:
+        if self.record and self.waypoints:
+            self.waypoint_ends[-1] = self.t
 
     def moving(self) -> list[int]:
         if self._moving is None:
@@ -75,6 +110,7 @@ class Runner:
         p0, q0 = r.target_pos.copy(), r.target_orn.copy()
         pos = np.asarray(pos, float)
         orn = q0 if orn is None else np.asarray(orn, float)
+        self._begin(pos, orn, r.gripper_closed)
         angle = (Rotation.from_quat(q0).inv() * Rotation.from_quat(orn)).magnitude()
         seconds = max(np.linalg.norm(pos - p0) / speed, angle / ang_speed, 0.15)
         n = int(np.ceil(seconds * sim.SIM_HZ))
@@ -86,24 +122,37 @@ class Runner:
             if np.linalg.norm(r.ee_pose()[0] - pos) < settle:
                 break
             self.step()
+        self._end()
 
     def path(self, points, orns=None, speed=0.25) -> None:
         for i, pt in enumerate(points):
             self.move(pt, None if orns is None else orns[i], speed=speed, max_settle=0)
 
     def gripper(self, closed: bool, steps: int = 60) -> None:
+        self._begin(self.robot.target_pos, self.robot.target_orn, closed)
         self.robot.set_gripper(closed)
         self.hold(steps)
 
     def hold(self, steps: int = 30) -> None:
         for _ in range(steps):
             self.step()
+        self._end()
+
+    def execute(self, action) -> None:
+        """Drive to a waypoint [x, y, z, rx, ry, rz, gripper] (world frame, axis-angle, 1 = closed):
+        a straight move at the executor's speed, then the gripper change, as the expert's segments."""
+        a = np.asarray(action, float)
+        self.move(a[:3], Rotation.from_rotvec(a[3:6]).as_quat(), speed=EXEC_SPEED, ang_speed=EXEC_ANG_SPEED)
+        closed = bool(a[6] > 0.5)
+        if closed != self.robot.gripper_closed:
+            self.gripper(closed)
 
     def settle_world(self, steps: int = 60) -> None:
         """Let objects come to rest before the episode starts (not recorded)."""
         self.record, was = False, self.record
         self.hold(steps)
         self.t, self.record = 0, was
+        self.waypoint = self._command()
 
 
 def body_states(cid, uids) -> dict:

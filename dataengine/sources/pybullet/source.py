@@ -15,13 +15,18 @@ from . import cameras as cams
 from . import sim
 from .controller import Runner
 from .distractors import add_distractors
-from .keyframes import discover
+from .keyframes import keyframe_positions, select_frames, waypoint_snapshots
 from .randomization import Randomization, sample_appearance
+from .render import CameraRender
 from .robot import STATE_NAMES, Panda
 from .scene import Scene, build_environment
-from .render import CameraRender
 from .tasks import DEFAULT_TASKS, TASKS
 from .world import World
+
+ACTION_CONVENTION = ("the expert's current waypoint: target ee pose (world) and gripper where the segment "
+                     "in force ends; replayed by Runner.execute (the environment's keyframe control)")
+KEYFRAME_CONVENTION = ("0, the first frame after each expert waypoint is reached, the last frame; the action "
+                       "at keyframe i is waypoint i+1")
 
 CameraName = Literal["front", "overhead", "left_shoulder", "right_shoulder", "wrist"]
 
@@ -131,21 +136,24 @@ class PyBulletSource:
         return out
 
     # -- render ------------------------------------------------------------------------------
+    def recorded_frames(self, world) -> tuple[list, list[int], np.ndarray]:
+        """The frames an episode keeps (snapshots), its keyframe positions and the action per frame:
+        the waypoint the segment in force ends at (keyframes.py explains why)."""
+        snaps, run = world.run.snapshots, world.run
+        keys = waypoint_snapshots([f.step for f in snaps], run.waypoint_ends)
+        pick = select_frames(len(snaps), keys, self.params.max_frames)
+        frames = [snaps[i] for i in pick]
+        action = np.stack([f.waypoint for f in frames])
+        return frames, keyframe_positions(pick, keys), action
+
     def _render(self, cid, world, index, seed, attempt_seed, attempt) -> Episode:
         p = self.params
-        snaps = world.run.snapshots
-        pick = np.unique(np.linspace(0, len(snaps) - 1, min(p.max_frames, len(snaps))).round()
-                         .astype(int))
-        frames = [snaps[i] for i in pick]
+        frames, keyframes, action = self.recorded_frames(world)
         seconds = (frames[-1].step - frames[0].step) / sim.SIM_HZ
         fps = (len(frames) - 1) / seconds if seconds > 0 else p.fps
         clips = [CameraRender(p, world, spec, frames).clip() for spec in world.cameras]
         state = np.stack([np.concatenate([f.joints, [float(f.gripper_closed)]]) for f in frames])
-        # action[t]: the command in force at the next frame (the last frame repeats its own)
-        targets = np.stack([f.target for f in frames])
-        action = np.concatenate([targets[1:], targets[-1:]], axis=0)
         task = world.task
-        keyframes = discover(state[:, -1], np.stack([f.velocities[:7] for f in frames]))
         return Episode(
             episode_id=f"{self.name}-{index:06d}", source=self.name, seed=seed, fps=float(fps),
             instruction=world.instruction, embodiment="franka_panda", cameras=clips,
@@ -154,5 +162,5 @@ class PyBulletSource:
             keyframes=keyframes, failed_attempts=attempt,
             extra={"task": world.task_name, "success": True, "attempt_seed": int(attempt_seed),
                    "sim_hz": sim.SIM_HZ, "sim_steps": int(frames[-1].step),
-                   "action_convention": "target ee pose (world) and gripper of the next frame",
+                   "action_convention": ACTION_CONVENTION, "keyframe_convention": KEYFRAME_CONVENTION,
                    **task.extra()})

@@ -1,5 +1,5 @@
 """The Gymnasium environments: registration, Gymnasium's own checker, determinism per seed, and an
-expert episode's recorded actions replayed through `step` succeeding (real PyBullet)."""
+expert episode's keyframe actions replayed through `step` succeeding (real PyBullet)."""
 
 from __future__ import annotations
 
@@ -29,9 +29,10 @@ def test_passes_the_gymnasium_checker():
     assert info["success"] is False and "drawer" in info["instruction"]
 
 
-def test_same_seed_same_scene_and_steps():
+@pytest.mark.parametrize("control", ["keyframe", "frame"])
+def test_same_seed_same_scene_and_steps(control):
     def rollout():
-        env = gym.make("dataengine/pick_and_place-v0", height=24, width=24)
+        env = gym.make("dataengine/pick_and_place-v0", height=24, width=24, control=control)
         obs, _ = env.reset(seed=4)
         a = np.array([0.45, 0.05, 0.4, np.pi, 0, 0, 0], np.float32)
         for _ in range(3):
@@ -47,15 +48,20 @@ def test_bad_actions_are_named():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="7 finite numbers"):
         env.step(np.full(7, np.nan, np.float32))
+    with pytest.raises(ValueError, match="control must be one of"):
+        gym.make("dataengine/pick_and_place-v0", control="joints")
 
 
-def test_an_experts_recorded_actions_succeed_through_step():
-    """The dataset's actions are what the environment executes: replaying them solves the task."""
-    src = PyBulletSource(PyBulletSource.Params(tasks=["pick_and_place"], cameras=["front"], height=24, width=24,
-                                               max_frames=1000, normals="none", segmentation=False), "x")
-    ep = src.episode(0, seed=0)
-    env = gym.make("dataengine/pick_and_place-v0", height=24, width=24, max_steps=2000)
+@pytest.mark.parametrize("task,seed", [("close_box", 0), ("water_plants", 1), ("put_knife", 2)])
+def test_keyframe_actions_replayed_through_step_solve_the_task(task, seed):
+    """The dataset's actions at its keyframes are what the environment executes: replaying them,
+    one step each, solves the task (the arcs and pours of the hard tasks included)."""
+    src = PyBulletSource(PyBulletSource.Params(tasks=[task], cameras=["front"], height=16, width=16,
+                                               max_frames=49, normals="none", segmentation=False), "x")
+    ep = src.episode(0, seed=seed)
+    assert ep.keyframes[0] == 0 and ep.keyframes[-1] == ep.num_frames - 1
+    env = gym.make(ENV_IDS[task], height=16, width=16, points=64)
     env.reset(seed=ep.extra["attempt_seed"])
-    results = [env.step(a) for a in ep.action]
+    results = [env.step(ep.action[k]) for k in ep.keyframes]
     assert any(r[4]["success"] for r in results)
     assert not results[0][4]["success"]
