@@ -1,6 +1,7 @@
-"""`world-model evaluate RUN DATA --table 2 ... --json OUT [--report DIR]` (table2.py says what is
-measured). `--report DIR` writes the table as Markdown and side-by-side videos (prediction over
-truth: RGB | depth | normals) of the best and the worst clip by the model's PSNR."""
+"""`world-model evaluate RUN DATA --table 2|3 ... --json OUT [--report DIR]` (table2.py and table3.py
+say what is measured). `--report DIR` writes the table as Markdown and side-by-side videos of the
+best and the worst clip by the model's PSNR: for Table 2 prediction over truth (RGB | depth |
+normals), for Table 3 each method's rendered novel views beside the real ones (report3.py)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from dataengine.errors import InputError
+
+from .fvd import summary_line as fvd_line
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -33,33 +36,67 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     b.add_argument("--pointe", type=Path, help="a trained 4D Point-E run (world_model.pointe): its Chamfer L1")
     b.add_argument("--refine", choices=["none", "bini"], default="none",
                    help="point clouds from depth refined by BiNI with the predicted normals (default none)")
+    t3 = p.add_argument_group("Table 3 (table3.py: novel views of the source camera's 4D reconstruction)")
+    t3.add_argument("--source-camera", default="front", help="the monocular input camera (default front)")
+    t3.add_argument("--views", nargs="+", help="the cameras to render into (default: every other camera)")
+    p.add_argument("--i3d", type=Path, help="local I3D state dict for FVD (eval/fvd.py lists the layouts); "
+                                            "without it FVD is skipped")
 
 
 def run(args) -> int:
-    if args.table == 3:
-        raise InputError("--table 3 (novel views from monocular video) is not built yet; --table 2 is")
     if args.samples_per_clip < 1 or (args.clips is not None and args.clips < 1):
         raise InputError("--samples-per-clip and --clips must be at least 1")
+    if args.table == 3:
+        return run_table3(args)
     from .table2 import Baselines, evaluate_table2
 
     extra = Baselines.build(args.rgb_only, args.estimator, args.depth_weights, args.normal_weights, args.pointe,
                             args.refine)
     result = evaluate_table2(args.run, args.data, args.split, args.samples_per_clip, args.clips, args.steps,
-                             extra=extra, progress=True)
+                             args.i3d, extra, progress=True)
     videos = result.pop("_videos")
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(result, indent=1, default=float))
+    _write_json(args.json, result)
     print(result["table"])
+    print(fvd_line(result["fvd"]))
     if args.report:
         write_report(args.report, result, videos)
         print(f"report in {args.report}")
     return 0
 
 
+def run_table3(args) -> int:
+    from .report3 import write_report3
+    from .table3 import evaluate_table3
+
+    estimators = None
+    if args.estimator or args.depth_weights or args.normal_weights:
+        from .baselines.posthoc import PosthocEstimators
+
+        estimators = PosthocEstimators(args.estimator, args.depth_weights, args.normal_weights)
+    result = evaluate_table3(args.run, args.data, args.split, args.samples_per_clip, args.clips, args.steps,
+                             args.source_camera, args.views, estimators, progress=True)
+    videos = result.pop("_videos")
+    _write_json(args.json, result)
+    print(result["table"])
+    print(f"LPIPS {result['lpips']}\nestimators only: {result['estimators_only']}")
+    if args.report:
+        write_report3(args.report, result, videos)
+        print(f"report in {args.report}")
+    return 0
+
+
+def _write_json(path: Path, result: dict) -> None:
+    """Under a temporary name, then renamed: a killed run never leaves half a JSON."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(result, indent=1, default=float))
+    tmp.replace(path)
+
+
 def write_report(folder: Path, result: dict, videos: list) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "table2.md").write_text(f"# Table 2: {result['data']} ({result['split']}), run {result['run']}\n\n"
-                                      + result["table"] + "\n")
+                                      + result["table"] + "\n\n" + fvd_line(result["fvd"]) + "\n")
     model_rows = [r for r in result["rows"] if r["method"] == "model" and r["seed"] == 0]
     if not model_rows:
         return
