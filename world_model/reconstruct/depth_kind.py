@@ -22,12 +22,19 @@ def relative_to_metric(rel: np.ndarray, near: float, far: float) -> np.ndarray:
     return near + np.clip(rel, 0.0, 1.0) * (far - near)
 
 
-def disparity_to_metric(disp: np.ndarray, near: float, far: float) -> np.ndarray:
-    """Disparity normalised by its own min/max to [0, 1] (1 = near), mapped to inverse depth."""
+def unit_disparity(disp: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+    """Disparity normalised by its min/max over the valid pixels to [0, 1] (1 = near; clipped
+    outside them: invalid pixels often hold 0, which is not the scene's far end)."""
+    vals = disp[valid] if valid is not None and valid.any() else disp
+    lo, hi = float(np.min(vals)), float(np.max(vals))
+    return np.clip((disp - lo) / max(hi - lo, 1e-12), 0.0, 1.0)
+
+
+def disparity_to_metric(disp: np.ndarray, near: float, far: float, valid: np.ndarray | None = None) -> np.ndarray:
+    """Disparity normalised (unit_disparity) to [0, 1] (1 = near), mapped to inverse depth."""
     if not 0 < near < far:
         raise ValueError(f"need 0 < near < far, got near={near}, far={far}")
-    lo, hi = float(np.min(disp)), float(np.max(disp))
-    t = (disp - lo) / max(hi - lo, 1e-12)
+    t = unit_disparity(disp, valid)
     return 1.0 / (1.0 / far + t * (1.0 / near - 1.0 / far))
 
 
@@ -47,8 +54,9 @@ def fit_to_reference(depth: np.ndarray, kind: str, reference: np.ndarray,
 
 
 def to_metric(depth: np.ndarray, kind: str, near: float | None = None, far: float | None = None,
-              reference: np.ndarray | None = None) -> np.ndarray:
-    """Dispatch on depth kind ("metric" passes through); a reference wins over near/far."""
+              reference: np.ndarray | None = None, valid: np.ndarray | None = None) -> np.ndarray:
+    """Dispatch on depth kind ("metric" passes through); a reference wins over near/far. valid: the
+    pixels whose disparity sets its range."""
     if kind == "metric":
         return depth.astype(np.float64)
     if reference is not None:
@@ -58,5 +66,5 @@ def to_metric(depth: np.ndarray, kind: str, near: float | None = None, far: floa
     if kind == "relative":
         return relative_to_metric(depth, near, far)
     if kind == "disparity":
-        return disparity_to_metric(depth, near, far)
+        return disparity_to_metric(depth, near, far, valid)
     raise ValueError(f"unknown depth kind {kind!r}")

@@ -22,7 +22,7 @@ import numpy as np
 
 from dataengine.geometry import depth_to_normals, scale_intrinsics
 
-from .depth_kind import disparity_to_metric, relative_to_metric
+from .depth_kind import unit_disparity
 
 DEFAULT_NEAR = 1.0                                    # metres, when neither --near nor --far is given
 RATIOS = np.geomspace(1.02, 40.0, 20)                 # coarse candidate far/near ratios (then refined)
@@ -56,14 +56,17 @@ def _small(depth, normal, valid, K):
     return d, n, ok, scale_intrinsics(K, w / W, h / H)
 
 
-def _to_metric(depth, kind, near, far):
-    return (relative_to_metric if kind == "relative" else disparity_to_metric)(depth, near, far)
+def _mapped(unit, kind, ratio):
+    """Depth with near = 1 from relative depth, or from disparity already normalised to [0, 1]."""
+    if kind == "relative":
+        return 1.0 + np.clip(unit, 0.0, 1.0) * (ratio - 1.0)
+    return 1.0 / (1.0 / ratio + unit * (1.0 - 1.0 / ratio))
 
 
 def _median_angle(depth, normal, valid, K, kind, ratio) -> float:
     angles = []
     for d, n, ok in zip(depth, normal, valid):
-        m = depth_to_normals(_to_metric(d, kind, 1.0, ratio), K)
+        m = depth_to_normals(_mapped(d, kind, ratio), K)
         use = ok & (np.linalg.norm(m, axis=-1) > 0.5)
         cos = np.clip(np.sum(m[use] * n[use], axis=-1), -1.0, 1.0)
         angles.append(np.degrees(np.arccos(cos)))
@@ -80,6 +83,8 @@ def fit_ratio(depth, normal, K, kind="relative", valid=None, ratios=RATIOS) -> t
     pick = np.unique(np.rint(np.linspace(0, T - 1, min(T, FIT_FRAMES))).astype(int))
     valid = np.ones(depth.shape, bool) if valid is None else valid
     valid = valid & (np.linalg.norm(normal, axis=-1) > 0.5)
+    if kind == "disparity":    # its range over the whole clip, as depth_kind.to_metric takes it
+        depth = unit_disparity(depth, valid)
     small = [_small(depth[t], normal[t], valid[t], K) for t in pick]
     d, n, ok = (np.stack([s[i] for s in small]) for i in range(3))
     Ks = small[0][3]

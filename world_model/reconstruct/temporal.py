@@ -10,6 +10,7 @@ with D^{i->(i-1)} the previous refined depth warped along the backward flow and 
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field
 
@@ -82,6 +83,16 @@ def refine_frame(normal, mask, K, given, lam, target, weights: TemporalWeights, 
     return res.depth, res.iterations
 
 
+def one_blas_thread():
+    """PCG's dot products and the multigrid's dense bottom solve are small: with BLAS threads on a busy
+    2-core machine they ran 10-20x slower (docs/reconstruction.md), so the solve uses one."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:          # a transitive dependency (scikit-learn); without it, no limit
+        return contextlib.nullcontext()
+    return threadpool_limits(1, user_api="blas")
+
+
 def reconstruct_clip(rgb, depth, normal, K, T_world_cam, flow=None, flow_backward=None,
                      depth_kind="metric",
                      preset="rlbench", near=None, far=None, reference_depth=None,
@@ -100,26 +111,26 @@ def reconstruct_clip(rgb, depth, normal, K, T_world_cam, flow=None, flow_backwar
     """
     _check_clip(rgb, depth, normal, K, T_world_cam)
     w = get_preset(preset)
-    given_all = to_metric(depth, depth_kind, near, far, reference_depth)
+    given_all = to_metric(depth, depth_kind, near, far, reference_depth, valid)
     back, known = backward_flows(rgb, flow, given_all, flow_backward)
     dyn, bg = motion_masks(back, w.flow_threshold)
     ok_all = (given_all > 0) & (np.linalg.norm(normal, axis=-1) > 0.5)
     if valid is not None:
         ok_all &= valid
     out = ClipResult(np.zeros(depth.shape), dynamic=dyn, background=bg)
-    for i in range(depth.shape[0]):
-        t0 = time.perf_counter()
-        warped = _consistency_target(out.depth[i - 1], back[i], known[i], given_all[i]) if i else None
-        lam, target = _frame_terms(w, dyn[i], bg[i], np.where(ok_all[i], given_all[i], 1.0), warped,
-                                   use_consistency, use_regularisation)
-        out.depth[i], its = refine_frame(normal[i], ok_all[i], K, np.where(ok_all[i], given_all[i], 1.0),
-                                         lam, target, w, **solver)
-        out.iterations.append(its)
-        if make_points:
-            p, c = frame_points(out.depth[i], K, T_world_cam[i], rgb[i])
-            out.points.append(p)
-            out.colors.append(c)
-        out.seconds_per_frame.append(time.perf_counter() - t0)
-        if on_frame is not None:
-            on_frame(i, out.seconds_per_frame[-1], its)
+    with one_blas_thread():
+        for i in range(depth.shape[0]):
+            t0 = time.perf_counter()
+            given = np.where(ok_all[i], given_all[i], 1.0)
+            warped = _consistency_target(out.depth[i - 1], back[i], known[i], given_all[i]) if i else None
+            lam, target = _frame_terms(w, dyn[i], bg[i], given, warped, use_consistency, use_regularisation)
+            out.depth[i], its = refine_frame(normal[i], ok_all[i], K, given, lam, target, w, **solver)
+            out.iterations.append(its)
+            if make_points:
+                p, c = frame_points(out.depth[i], K, T_world_cam[i], rgb[i])
+                out.points.append(p)
+                out.colors.append(c)
+            out.seconds_per_frame.append(time.perf_counter() - t0)
+            if on_frame is not None:
+                on_frame(i, out.seconds_per_frame[-1], its)
     return out
