@@ -1,0 +1,77 @@
+"""Demonstrations from shards: per episode, the state at its first frame and at every keyframe,
+and the action stored at each keyframe, read through `open_dataset` (`keyframes_only=True`, plus
+the first frame with `clip_len=1`). One sample per camera: cameras are joined by episode id.
+
+A training pair i is (state before keyframe i, state at keyframe i, instruction, action at keyframe
+i): the states are frame 0 and the keyframes in order, the action is the dataset's 7-DoF command at
+keyframe i (the target end-effector pose and gripper that brings the scene to that keyframe:
+replaying these actions one after another is the "keyframe replay" the policies are measured
+against).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dataengine.errors import InputError
+
+from .states import State, View
+
+
+@dataclass
+class Demo:
+    episode_id: str
+    task: str
+    instruction: str
+    attempt_seed: int | None
+    states: list[State]                 # frame 0, then every keyframe
+    actions: np.ndarray                 # [len(states) - 1, 7] the action at each keyframe
+    frames: list[int] = field(default_factory=list)   # the clip frame of each state
+
+
+def load_demos(data, cameras: list[str], max_demos: int | None = None) -> list[Demo]:
+    """Every complete episode of `data` (a dataset folder or anything open_dataset takes) that has
+    all `cameras`; InputError naming the dataset when none has, or a sample lacks actions."""
+    from dataengine import open_dataset
+
+    common = dict(modalities=["rgb", "depth"], with_meta=True)
+    firsts = {(it["episode_id"], it["camera"]): it for it in open_dataset(data, clip_len=1, **common)
+              if it["camera"] in cameras}
+    by_episode: dict[str, dict] = {}
+    for it in open_dataset(data, keyframes_only=True, **common):
+        if it["camera"] in cameras:
+            by_episode.setdefault(it["episode_id"], {})[it["camera"]] = it
+    demos = []
+    for eid, cams in sorted(by_episode.items()):
+        if set(cams) == set(cameras):
+            demos.append(_demo(eid, {c: cams[c] for c in cameras}, {c: firsts[(eid, c)] for c in cameras}))
+        if max_demos is not None and len(demos) >= max_demos:
+            break
+    if not demos:
+        raise InputError(f"{data}: no episode has keyframes for all of the cameras {cameras}")
+    return demos
+
+
+def _demo(eid: str, keyed: dict, first: dict) -> Demo:
+    ref = next(iter(keyed.values()))
+    if "action" not in ref:
+        raise InputError(f"{ref['key']}: sample stores no 'action' (a policy needs the robot's actions)")
+    meta = json.loads(ref["meta"])
+    frames = ref["frame_index"].tolist()
+    states = [_state(first, 0)] if frames[0] != 0 else []
+    states += [_state(keyed, i) for i in range(len(frames))]
+    actions = ref["action"].numpy().astype(np.float32)
+    if frames[0] == 0:             # the first frame is itself a keyframe: nothing leads to it
+        actions = actions[1:]
+    extra = meta.get("extra", {})
+    return Demo(eid, str(extra.get("task", "")), str(ref["instruction"]), extra.get("attempt_seed"),
+                states, actions, ([0] if frames[0] != 0 else []) + frames)
+
+
+def _state(items: dict, t: int) -> State:
+    return State({c: View(rgb=it["rgb"][t].numpy().transpose(1, 2, 0), depth=it["depth"][t, 0].numpy(),
+                          K=it["K"].numpy(), T_world_cam=it["T_world_cam"][t].numpy())
+                  for c, it in items.items()})

@@ -1,0 +1,57 @@
+"""`world-model policy evaluate RUN [RUN ...] --tasks ... --episodes N --json OUT [--videos DIR |
+--rrd DIR]`: closed-loop success per task (95 % Wilson intervals) in the Gymnasium environments on
+seeds no training episode used, beside the replay of the expert's keyframe actions, printed in the
+paper's Table 4 layout. The inverse dynamics models are fed oracle future keyframes (evaluate.py)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from dataengine.errors import InputError
+from dataengine.shards import atomic_write_bytes
+
+from .evaluate import ORACLE_NOTE, EvalConfig, evaluate
+from .run_folder import load_policy
+from .table4 import format_table
+from .text import InstructionEmbedder
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("runs", nargs="+", type=Path, help="policy run folder(s) (world-model policy train)")
+    p.add_argument("--tasks", nargs="+", default=None, help="tasks (default: those the runs were trained on)")
+    p.add_argument("--episodes", type=int, default=10, help="episodes per task")
+    p.add_argument("--seed", type=int, default=0, help="picks the evaluation seeds")
+    p.add_argument("--json", type=Path, default=None, help="write the results here")
+    p.add_argument("--videos", type=Path, default=None, help="an mp4 per rollout in this folder")
+    p.add_argument("--rrd", type=Path, default=None, help="a rerun recording per rollout in this folder")
+    p.add_argument("--quiet", action="store_true")
+
+
+def _tasks(args, policies) -> list[str]:
+    from dataengine.sources.pybullet.tasks import TASKS
+
+    tasks = args.tasks or sorted({t for p in policies for t in p.config.get("tasks", [])})
+    unknown = [t for t in tasks if t not in TASKS]
+    if unknown or not tasks:
+        raise InputError(f"--tasks: unknown {unknown}; known: {', '.join(TASKS)}" if unknown else "--tasks: none")
+    return tasks
+
+
+def run(args) -> int:
+    if args.episodes < 1:
+        raise InputError(f"--episodes must be at least 1, got {args.episodes}")
+    embed = InstructionEmbedder()
+    policies = [load_policy(r, embed) for r in args.runs]
+    tasks = _tasks(args, policies)
+    res = evaluate(policies, EvalConfig(tasks, args.episodes, args.seed, args.videos, args.rrd,
+                                        progress=not args.quiet))
+    print(format_table(res.rows, tasks))
+    print(f"({args.episodes} episodes per task; {ORACLE_NOTE})")
+    if args.json is not None:
+        doc = {"policies": res.rows, "future_keyframes": ORACLE_NOTE, "episodes": args.episodes,
+               "runs": {str(r): p.name for r, p in zip(args.runs, policies)}, "eval_seeds": res.seeds}
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(args.json, json.dumps(doc, indent=1).encode())
+    return 0

@@ -1,0 +1,43 @@
+"""Image-BC (Jang et al. 2022, the paper's first baseline): behaviour cloning from one camera's
+RGB image and the instruction to the 7-DoF action; no future state. Training adds the paper's
+relative Gaussian noise to the image."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from .actions import OUT_DIM
+from .image_encoder import ConvEncoder
+from .mlp import mlp
+from .states import State, relative_noise
+from .text import TEXT_DIM
+
+PRESETS = {
+    "tiny": dict(channels=(16, 32, 64, 64), features=128, hidden=128),
+    "cpu": dict(channels=(32, 64, 128, 128), features=256, hidden=256),
+    "paper": dict(channels=(64, 128, 256, 256), features=512, hidden=512),
+}
+
+
+def images(states: list[State], camera: str, rng, noise: float) -> torch.Tensor:
+    """[B, 3, H, W] of one camera, with relative noise when `noise` > 0 (training)."""
+    return torch.from_numpy(np.stack([relative_noise(s.image(camera), noise, rng) for s in states]))
+
+
+class ImageBC(nn.Module):
+    needs_future = False
+
+    def __init__(self, camera: str = "front", channels=(32, 64, 128, 128), features: int = 256,
+                 hidden: int = 256, noise: float = 0.2):
+        super().__init__()
+        self.camera, self.noise = camera, float(noise)
+        self.encoder = ConvEncoder(3, tuple(channels), features)
+        self.head = mlp(features + TEXT_DIM, hidden, OUT_DIM)
+
+    def inputs(self, now: list[State], future, rng: np.random.Generator, train: bool) -> dict:
+        return {"now": images(now, self.camera, rng, self.noise if train else 0.0)}
+
+    def forward(self, inputs: dict, text: torch.Tensor) -> torch.Tensor:
+        return self.head(torch.cat([self.encoder(inputs["now"]), text], dim=1))

@@ -1,0 +1,68 @@
+"""A policy run folder: RUN/config.json (the model config, cameras, image size, action codec, the
+training episodes' seeds) and RUN/checkpoints/step-N/ (dataengine/models/checkpoint.py:
+model.safetensors, written atomically). `load_policy(RUN)` rebuilds the trained model for acting.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dataengine.errors import InputError
+from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+from dataengine.shards import atomic_write_bytes
+
+from .actions import ActionCodec
+from .protocol import PolicyModel, make_policy
+from .states import State
+from .text import InstructionEmbedder
+
+
+def save_run(run: Path, step: int, model: torch.nn.Module, config: dict, history: list[dict]) -> Path:
+    run = Path(run)
+    run.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(run / "config.json", json.dumps(config, indent=1, sort_keys=True).encode())
+    return save_checkpoint(run, step, {"model": model.state_dict()}, config, {"step": step, "history": history})
+
+
+@dataclass
+class LoadedPolicy:
+    name: str                      # the model's name (pointnet_id, image_bc, image_id)
+    model: PolicyModel
+    codec: ActionCodec
+    config: dict
+    embed: InstructionEmbedder
+
+    @property
+    def needs_future(self) -> bool:
+        return bool(self.model.needs_future)
+
+    @torch.no_grad()
+    def act(self, now: State, future: State | None, instruction: str, rng: np.random.Generator) -> np.ndarray:
+        """The 7-DoF action for one state (and the next keyframe's state, for the ID models)."""
+        inputs = self.model.inputs([now], [future] if future is not None else None, rng, train=False)
+        return self.codec.decode(self.model(inputs, self.embed([instruction])))[0]
+
+
+def load_policy(run: Path, embed: InstructionEmbedder | None = None) -> LoadedPolicy:
+    """The newest checkpoint of RUN as a policy; InputError naming RUN when it holds none."""
+    run = Path(run)
+    folder = latest_checkpoint(run) if run.is_dir() else None
+    if folder is None:
+        raise InputError(f"{run}: not a policy run folder (no checkpoints/latest; train one with "
+                         "`world-model policy train DATA --model ... --out RUN`)")
+    tensors, config, _ = load_checkpoint(folder, ("model",))
+    if "policy" not in config:
+        raise InputError(f"{folder}/config.json: no 'policy' entry (not a policy checkpoint)")
+    model = make_policy(config["policy"])
+    try:
+        model.load_state_dict(tensors["model"])
+    except RuntimeError as exc:
+        raise InputError(f"{folder}/model.safetensors does not fit its config: {exc}") from None
+    model.eval()
+    return LoadedPolicy(config["policy"]["model"], model, ActionCodec(**config["codec"]), config,
+                        embed or InstructionEmbedder())

@@ -1,0 +1,91 @@
+"""What a policy sees of one moment: the chosen cameras' views, and the point cloud and image made
+from them. The same code turns a dataset keyframe and a live environment observation into a state,
+so training and closed-loop evaluation see identical inputs.
+
+The point cloud follows the paper's appendix: world-frame points back-projected from metric depth
+with K and T_world_cam, the background and the floor removed, the table top and everything above
+it (objects, the robot) kept, then N points sampled. The cut is a world-frame box over the table
+(dataengine/sources/pybullet/scene.py: the top face at z = 0, 1.2 m x 1.5 m) rather than the
+segmentation masks, because the environment's observations carry no masks; on the shards both give
+the same cloud up to the table's side faces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dataengine import geometry
+
+# world-frame box kept (metres): the table top (z = 0) with a margin, up to above the robot's reach
+KEEP_LOW = np.array([-0.65, -0.8, -0.01])
+KEEP_HIGH = np.array([0.65, 0.8, 1.2])
+# coordinates are fed to the networks centred and scaled to about [-1, 1]
+CLOUD_CENTRE = np.array([0.0, 0.0, 0.4], np.float32)
+CLOUD_SCALE = np.float32(0.6)
+
+
+@dataclass
+class View:
+    rgb: np.ndarray          # [H, W, 3] uint8
+    depth: np.ndarray        # [H, W] float32 metric z-depth, 0 = invalid
+    K: np.ndarray            # [3, 3]
+    T_world_cam: np.ndarray  # [4, 4] world <- camera
+
+
+@dataclass
+class State:
+    views: dict[str, View]   # camera name -> view, in the run's camera order
+    _cloud: np.ndarray | None = None
+
+    def cloud(self) -> np.ndarray:
+        """[M, 6] float32: every kept world point (x, y, z) and its colour in [0, 1] (computed once:
+        training samples a state's cloud at every step)."""
+        if self._cloud is None:
+            self._cloud = self._make_cloud()
+        return self._cloud
+
+    def _make_cloud(self) -> np.ndarray:
+        parts = []
+        for v in self.views.values():
+            valid = v.depth > 0
+            pts = geometry.transform_points(np.asarray(v.T_world_cam, np.float64),
+                                            geometry.backproject(v.depth, np.asarray(v.K, np.float64))[valid])
+            keep = np.all((pts >= KEEP_LOW) & (pts <= KEEP_HIGH), axis=1)
+            parts.append(np.concatenate([pts[keep], v.rgb[valid][keep] / 255.0], axis=1))
+        return np.concatenate(parts).astype(np.float32)
+
+    def image(self, camera: str) -> np.ndarray:
+        """[3, H, W] float32 in [0, 1] of one camera."""
+        return np.ascontiguousarray(self.views[camera].rgb.transpose(2, 0, 1), np.float32) / 255.0
+
+
+def state_from_observation(obs: dict, cameras: list[str]) -> State:
+    """A state from a `dataengine/<task>-v0` observation (its per-camera views)."""
+    missing = [c for c in cameras if c not in obs["cameras"]]
+    if missing:
+        raise ValueError(f"the environment observes {sorted(obs['cameras'])}, the policy needs {missing}")
+    return State({c: View(obs["cameras"][c]["rgb"], obs["cameras"][c]["depth"], obs["cameras"][c]["K"],
+                          obs["cameras"][c]["T_world_cam"]) for c in cameras})
+
+
+def sample_cloud(cloud: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """[n, 6] points drawn from a cloud (with repeats only when it has fewer than n); coordinates
+    centred and scaled for the network. An empty cloud gives zeros (nothing of the scene in view)."""
+    if len(cloud) == 0:
+        return np.zeros((n, 6), np.float32)
+    idx = rng.choice(len(cloud), n, replace=len(cloud) < n)
+    out = cloud[idx].copy()
+    out[:, :3] = (out[:, :3] - CLOUD_CENTRE) / CLOUD_SCALE
+    return out
+
+
+def relative_noise(x: np.ndarray, rel: float, rng: np.random.Generator) -> np.ndarray:
+    """The paper's augmentation: Gaussian noise with a standard deviation of `rel` times the
+    data's own spread (per channel over the sample), e.g. rel = 0.2 for its 20 %."""
+    if rel <= 0:
+        return x
+    axes = tuple(range(x.ndim - 1)) if x.ndim == 2 else (1, 2)       # points [n, c] or image [c, h, w]
+    spread = x.std(axis=axes, keepdims=True)
+    return (x + rng.normal(0.0, 1.0, x.shape).astype(np.float32) * rel * spread).astype(np.float32)

@@ -1,0 +1,88 @@
+"""`world-model policy train DATA --model pointnet_id|image_bc|image_id --out RUN [--max-steps N]
+[--seed S]`: a policy from the keyframes of a dataset's episodes (demos.py), written as RUN/config.json
+and a safetensors checkpoint (run_folder.py). The same data, config and seed give the same weights."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from dataengine.errors import InputError
+from dataengine.models.seeding import seed_everything
+
+from .actions import ActionCodec
+from .demos import load_demos
+from .protocol import MODELS, make_policy, model_kwargs
+from .run_folder import save_run
+from .text import InstructionEmbedder
+from .training import TrainConfig, pairs_of, train_model
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("data", help="dataset folder (or anything open_dataset reads) with keyframes and actions")
+    p.add_argument("--model", required=True, choices=sorted(MODELS))
+    p.add_argument("--out", required=True, type=Path, help="run folder to create")
+    p.add_argument("--preset", default="cpu", help="size preset: tiny | cpu | paper (8192 points)")
+    p.add_argument("--max-steps", type=int, default=2000, help="optimizer steps")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--cameras", nargs="+", default=["front", "overhead"],
+                   help="cameras whose depth makes the point cloud; the image models use the first")
+    p.add_argument("--points", type=int, default=None, help="points per state (pointnet_id; preset's by default)")
+    p.add_argument("--noise", type=float, default=0.2, help="relative Gaussian noise in training (the paper's 20 %%)")
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--max-demos", type=int, default=None, help="use at most this many episodes")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing run folder's checkpoints")
+    p.add_argument("--quiet", action="store_true")
+
+
+def policy_config(args) -> dict:
+    cfg = {"model": args.model, "preset": args.preset, "noise": args.noise, "points": args.points,
+           "camera": args.cameras[0]}
+    model_kwargs(cfg)                                    # a bad preset fails before anything is read
+    return {k: v for k, v in cfg.items() if v is not None}
+
+
+def _check(args) -> None:
+    for name in ("max_steps", "batch_size"):
+        if getattr(args, name) < 1:
+            raise InputError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}")
+    if args.points is not None and args.points < 1:
+        raise InputError(f"--points must be at least 1, got {args.points}")
+    if not args.noise >= 0:
+        raise InputError(f"--noise must be >= 0 (a fraction: 0.2 = 20 %), got {args.noise}")
+    if (args.out / "checkpoints").exists() and not args.overwrite:
+        raise InputError(f"{args.out}: already holds a run (give --overwrite to replace it)")
+    if not Path(args.data).exists() and "://" not in str(args.data):
+        raise InputError(f"{args.data}: no such dataset")
+
+
+def run(args) -> int:
+    _check(args)
+    cfg = policy_config(args)
+    try:
+        demos = load_demos(str(args.data), list(args.cameras), args.max_demos)
+    except (ValueError, OSError) as exc:
+        raise InputError(f"{args.data}: cannot read demonstrations: {exc}") from None
+    seed_everything(args.seed)
+    model = make_policy(cfg)
+    pairs = pairs_of(demos)
+    codec = ActionCodec.fit(np.stack([p.action for p in pairs]))
+    tc = TrainConfig(steps=args.max_steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
+    if not args.quiet:
+        print(f"{args.model}: {len(demos)} demonstrations, {len(pairs)} keyframe pairs, "
+              f"{sum(p.numel() for p in model.parameters()):,} parameters, {tc.steps} steps")
+    history = train_model(model, pairs, codec, InstructionEmbedder(), tc, progress=not args.quiet)
+    view = next(iter(demos[0].states[0].views.values()))
+    config = {"policy": cfg, "codec": codec.to_dict(), "cameras": list(args.cameras),
+              "height": int(view.rgb.shape[0]), "width": int(view.rgb.shape[1]),
+              "tasks": sorted({d.task for d in demos}), "data": str(args.data), "seed": args.seed,
+              "train": {"steps": tc.steps, "batch_size": tc.batch_size, "lr": tc.lr, "pairs": len(pairs),
+                        "episodes": len(demos)},
+              "train_seeds": sorted({int(d.attempt_seed) for d in demos if d.attempt_seed is not None})}
+    folder = save_run(args.out, tc.steps, model, config, history)
+    if not args.quiet:
+        print(f"loss {history[0]['loss']:.4f} -> {history[-1]['loss']:.4f}; checkpoint {folder}")
+    return 0

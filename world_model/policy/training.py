@@ -1,0 +1,77 @@
+"""Training a policy model on demonstration pairs: AdamW on the action loss, minibatches drawn from
+a seeded generator (so the same seed gives the same weights), progress with rate and ETA."""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .actions import ActionCodec, action_loss
+from .demos import Demo
+from .protocol import PolicyModel
+from .states import State
+from .text import InstructionEmbedder
+
+
+@dataclass
+class Pair:
+    now: State
+    future: State
+    instruction: str
+    action: np.ndarray
+
+
+def pairs_of(demos: list[Demo]) -> list[Pair]:
+    """(state before keyframe i, state at keyframe i, instruction, action at keyframe i) of every demo."""
+    return [Pair(d.states[i], d.states[i + 1], d.instruction, d.actions[i])
+            for d in demos for i in range(len(d.actions))]
+
+
+@dataclass
+class TrainConfig:
+    steps: int = 2000
+    batch_size: int = 32
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    seed: int = 0
+    log_every: int = 25
+
+
+def train_model(model: PolicyModel, pairs: list[Pair], codec: ActionCodec, embed: InstructionEmbedder,
+                cfg: TrainConfig, progress: bool = True) -> list[dict]:
+    """Train `model` in place; returns the loss history (one entry per `log_every` steps)."""
+    rng = np.random.default_rng(cfg.seed)
+    targets = codec.encode(np.stack([p.action for p in pairs]))
+    text = embed([p.instruction for p in pairs])
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, cfg.steps), eta_min=cfg.lr * 0.05)
+    history, start = [], time.perf_counter()
+    model.train()
+    for step in range(1, cfg.steps + 1):
+        idx = rng.choice(len(pairs), min(cfg.batch_size, len(pairs)), replace=len(pairs) < cfg.batch_size)
+        batch = [pairs[i] for i in idx]
+        inputs = model.inputs([p.now for p in batch], [p.future for p in batch], rng, train=True)
+        loss, parts = action_loss(model(inputs, text[idx]), targets[idx])
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        sched.step()
+        if step % cfg.log_every == 0 or step == 1 or step == cfg.steps:
+            history.append({"step": step, "loss": float(loss), **parts})
+            if progress:
+                _report(step, cfg.steps, float(loss), time.perf_counter() - start)
+    if progress:
+        print(file=sys.stderr)
+    model.eval()
+    return history
+
+
+def _report(step: int, total: int, loss: float, elapsed: float) -> None:
+    rate = step / max(elapsed, 1e-9)
+    eta = (total - step) / max(rate, 1e-9)
+    print(f"\rstep {step}/{total}  loss {loss:.4f}  {rate:.1f} steps/s  ETA {eta:.0f} s", end="",
+          file=sys.stderr, flush=True)
