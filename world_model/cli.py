@@ -22,7 +22,7 @@ from dataengine.errors import DataEngineError
 VERBS = {
     "reconstruct": ("world_model.reconstruct.run",
                     "refine depth and build 4D point clouds from RGB-DN clips"),
-    "train": ("world_model.diffusion.train", "train the RGB-DN video diffusion world model on shards"),
+    "train": ("world_model.diffusion.train_cli", "train the RGB-DN video diffusion world model on shards"),
     "generate": ("world_model.diffusion.generate", "an RGB-DN video from a first frame and an instruction"),
     "sample": ("world_model.diffusion.sample_clips", "predicted futures of dataset clips, as a dataset"),
     "evaluate": ("world_model.eval.run", "the paper's Table 2 on held-out clips, with baselines"),

@@ -32,16 +32,18 @@ class Guidance:
 def sample(model, schedule: Schedule, first: torch.Tensor, frames: int, text: torch.Tensor,
            seed: int = 0, steps: int | None = None, guidance: Guidance = Guidance()) -> torch.Tensor:
     """first: [B, 1, 3C, h, w] first-frame latents (rgb | depth | normal); text: [B, L, D].
-    Returns clean latents [B, frames, 3C, h, w]."""
+    Returns clean latents [B, frames, 3C, h, w] on first's device (the model's). The noise comes
+    from a CPU generator, so a seed gives the same sample on every device (up to arithmetic)."""
     sched = schedule.scheduler()
     sched.set_timesteps(steps or schedule.sample_steps)
     gen = torch.Generator().manual_seed(seed)
     B, _, C3, h, w = first.shape
-    cond = torch.zeros(B, frames, C3, h, w)
+    dev = first.device
+    cond = torch.zeros(B, frames, C3, h, w, device=dev)
     cond[:, :1] = first
-    x = torch.randn((B, frames, C3, h, w), generator=gen) * sched.init_noise_sigma
+    x = (torch.randn((B, frames, C3, h, w), generator=gen) * sched.init_noise_sigma).to(dev)
     for t in sched.timesteps:
-        tt = torch.full((B,), int(t), dtype=torch.long)
+        tt = torch.full((B,), int(t), dtype=torch.long, device=dev)
         pred = _guided(model, x, cond, text, tt, guidance)
         x = sched.step(pred, t, x, generator=gen).prev_sample
     return x + first if schedule.residual else x

@@ -1,6 +1,6 @@
 """Training the RGB-DN world model: an explicit loop (nanoGPT / DiT style) over `open_dataset` clips.
 
-    world-model train DATA --preset tiny --out RUN [--max-steps N] [--resume]
+    world-model train DATA --preset tiny --out RUN [--max-steps N] [--resume]   (train_cli.py)
 
 Per step: a batch of clips -> images -> latents (codec) -> a timestep and noise per sample ->
 the model's prediction on [x_t, first-frame conditioning] -> per-modality MSE against the
@@ -9,11 +9,16 @@ clipping, EMA. The text is dropped (zeroed) for 10 % of the samples, so that sam
 classifier-free guidance. Checkpoints (dataengine.models.checkpoint) hold model, EMA, optimizer,
 the noise generator's state and the data position, so a resumed run continues with the losses an
 uninterrupted run would have had. Metrics go to RUN/metrics.jsonl, one line per step.
+
+Randomness (noise, timesteps, dropouts) comes from one CPU generator and batches are prepared on
+the CPU, so the same run gives the same losses on any device and number of ranks (distributed.py);
+the model, its forward (bf16 autocast where the preset asks) and the optimizer run on `device`.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -24,9 +29,14 @@ from dataengine.errors import InputError
 from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 
 from . import batches
+from . import distributed as D
 from .codec import CogVideoXVAE, PixelUnshuffle
+from .curves import Curves
 from .model import RGBDNTransformer, get_preset
 from .schedule import Schedule
+from .train_state import check_run_folder, flatten_optimizer, unflatten_optimizer
+
+PRECISIONS = ("fp32", "bf16")
 
 
 @dataclass(frozen=True)
@@ -45,6 +55,9 @@ class TrainConfig:
     text_dropout: float = 0.1
     objective: str = "residual"
     modalities: tuple[str, ...] = ("rgb", "depth", "normal")   # ("rgb",): the RGB-only twin (Table 2)
+    precision: str = "fp32"         # "bf16": the forward under bf16 autocast (weights and optimizer fp32)
+    grad_checkpointing: bool = False   # recompute the transformer blocks' activations in backward
+    parallel: str = "ddp"           # under torchrun: "ddp" or "fsdp" (not part of the run's identity)
     checkpoint_every: int = 100
     seed: int = 0
     vae: str | None = None          # a local AutoencoderKLCogVideoX folder (full-size presets)
@@ -56,25 +69,37 @@ TRAIN_PRESETS = {
     "tiny": TrainConfig(),
     "small": TrainConfig(preset="small", frames=13, height=64, width=64, lr=2e-4),
     "paper": TrainConfig(preset="paper", frames=49, height=480, width=640, batch_size=1, lr=5e-5,
-                         warmup=200, objective="release", checkpoint_every=1000),
+                         warmup=200, objective="release", precision="bf16", grad_checkpointing=True,
+                         parallel="fsdp", checkpoint_every=1000),
 }
 
 
+def run_identity(cfg: TrainConfig) -> dict:
+    """The configuration a resumed run must match (how it is parallelised does not change it)."""
+    return {k: v for k, v in asdict(cfg).items() if k != "parallel"}
+
+
 class Trainer:
-    def __init__(self, data, out: Path, cfg: TrainConfig, weights=None, sizes=None):
+    def __init__(self, data, out: Path, cfg: TrainConfig, weights=None, sizes=None, device: str = "auto"):
         self.data, self.out, self.cfg = data, Path(out), cfg
         self.weights, self.sizes = weights, sizes
+        _check_config(cfg)
+        self.rank, self.world = D.init_distributed()
+        self.device = _device(device, self.world)
         self.codec = self._codec()
         mcfg = get_preset(cfg.preset, **cfg.model)
         if mcfg.latent_channels != self.codec.channels:
             raise InputError(f"preset {cfg.preset!r} has {mcfg.latent_channels} latent channels, the codec "
                              f"{self.codec.describe()['name']} gives {self.codec.channels}")
-        batches.check_modalities(cfg.modalities)
         torch.manual_seed(cfg.seed)
         self.model = RGBDNTransformer(mcfg)
         self.schedule = Schedule(cfg.objective)
         if self.schedule.residual:
             self.model.zero_output()
+        self.model.to(self.device)
+        if cfg.grad_checkpointing:
+            self.model.transformer.enable_gradient_checkpointing()
+        self.net = D.wrap(self.model, cfg.parallel, self.world)     # FSDP shards self.model in place
         self.ema = {k: v.detach().clone() for k, v in self.model.state_dict().items()}
         self.opt = torch.optim.AdamW(self.model.parameters(), lr=cfg.lr, betas=cfg.betas,
                                      weight_decay=cfg.weight_decay)
@@ -82,12 +107,6 @@ class Trainer:
         self.text = _text_encoder(mcfg, cfg.t5)
         self.gen = torch.Generator().manual_seed(cfg.seed)
         self.step, self.epoch, self.batch_in_epoch = 0, 0, 0
-        self.rank, self.world = _init_distributed()
-        self.net = self.model
-        if self.world > 1:   # gradients averaged over ranks; every rank holds the same weights
-            from torch.nn.parallel import DistributedDataParallel
-
-            self.net = DistributedDataParallel(self.model)
 
     def _codec(self):
         if self.cfg.vae:
@@ -150,13 +169,15 @@ class Trainer:
         x_t = self.schedule.noisy(self.sched, x0, noise, t)
         drop = (torch.rand(B, generator=self.gen) < self.cfg.text_dropout).float().view(-1, 1, 1)
         target = self.schedule.target(self.sched, x0, noise, t)
-        s = self._slice(B)
-        text = self.text(b.prompts[s]) * (1 - drop[s])
-        pred = self.net(batches.model_input(x_t[s], b.cond[s]), text, t[s])
-        per = (pred - target[s]).square().unflatten(2, (3, -1)).mean(dim=(1, 3, 4, 5))   # [b, 3]
-        total = b.mask.sum().clamp_min(1)                                            # global
-        loss = self.world * (per * b.mask[s]).sum() / total
-        sums = _sum_over_ranks((per.detach() * b.mask[s]).sum(dim=0), self.world)   # [3], global
+        s, dev = self._slice(B), self.device
+        text = (self.text(b.prompts[s]) * (1 - drop[s])).to(dev)
+        with torch.autocast(dev.type, dtype=torch.bfloat16, enabled=self.cfg.precision == "bf16"):
+            pred = self.net(batches.model_input(x_t[s], b.cond[s]).to(dev), text, t[s].to(dev))
+        per = (pred.float() - target[s].to(dev)).square().unflatten(2, (3, -1)).mean(dim=(1, 3, 4, 5))  # [b, 3]
+        mask = b.mask.to(dev)
+        total = mask.sum().clamp_min(1)                                              # global
+        loss = self.world * (per * mask[s]).sum() / total
+        sums = D.sum_over_ranks((per.detach() * mask[s]).sum(dim=0), self.world).cpu()   # [3], global
         parts = {m: float(sums[k] / b.mask[:, k].sum().clamp_min(1)) for k, m in enumerate(batches.MODALITIES)}
         return loss, float(sums.sum() / total), parts
 
@@ -173,6 +194,7 @@ class Trainer:
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         norm = torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.cfg.grad_clip)
+        norm = norm.full_tensor() if D.is_sharded(self.model) else norm
         self.opt.step()
         with torch.no_grad():
             for k, v in self.model.state_dict().items():
@@ -184,28 +206,34 @@ class Trainer:
         return float(norm)
 
     # -- checkpoints ---------------------------------------------------------------------------
-    def save(self) -> Path:
-        opt = self.opt.state_dict()
-        tensors = {"model": self.model.state_dict(), "ema": self.ema,
-                   "optimizer": _flatten_optimizer(opt), "rng": {"noise": self.gen.get_state()}}
+    def save(self) -> Path | None:
+        """Every rank calls this (gathering sharded state is collective); rank 0 writes."""
+        opt_state = D.full_optimizer_state(self.model, self.opt)
+        model, ema = D.full_model_state(self.model), D.full_tensors(self.ema)
+        if self.rank != 0:              # the gathered copies live on rank 0 alone
+            return None
+        opt, opt_meta = flatten_optimizer(opt_state)
+        tensors = {"model": model, "ema": ema, "optimizer": opt, "rng": {"noise": self.gen.get_state()}}
         state = {"step": self.step, "epoch": self.epoch, "batch_in_epoch": self.batch_in_epoch,
-                 "optimizer_meta": _optimizer_meta(opt)}
+                 "optimizer_meta": opt_meta}
         config = {"train": asdict(self.cfg), "model": self.model.config_dict(),
                   "data": str(self.data), "codec": self.codec.describe(), "text": self.text.describe()}
         return save_checkpoint(self.out, self.step, tensors, config, state)
 
     def restore(self, folder: Path) -> None:
+        """Every rank reads the (full) checkpoint and keeps its part."""
         tensors, config, state = load_checkpoint(folder, ("model", "ema", "optimizer", "rng"))
-        self.model.load_state_dict(tensors["model"])
-        self.ema = tensors["ema"]
-        self.opt.load_state_dict(_unflatten_optimizer(tensors["optimizer"], state["optimizer_meta"]))
+        D.load_model_state(self.model, tensors["model"])
+        self.ema = D.shard_like(tensors["ema"], self.ema)
+        D.load_optimizer_state(self.model, self.opt,
+                               unflatten_optimizer(tensors["optimizer"], state["optimizer_meta"]))
         self.gen.set_state(tensors["rng"]["noise"])
         self.step, self.epoch, self.batch_in_epoch = state["step"], state["epoch"], state["batch_in_epoch"]
 
 
 def train(data, out: Path, cfg: TrainConfig, max_steps: int, resume: bool = False,
           progress: bool = True, max_seconds: float | None = None, rrd: Path | None = None,
-          weights=None, sizes=None) -> list[dict]:
+          weights=None, sizes=None, device: str = "auto") -> list[dict]:
     """Train until `max_steps` optimizer steps in all, or `max_seconds` of this call (a checkpoint
     at the end either way); returns this call's metric rows. `rrd`: also log the loss curves (total
     and per modality, gradient norm) to a rerun recording there. `data`: one dataset, or a list
@@ -213,22 +241,12 @@ def train(data, out: Path, cfg: TrainConfig, max_steps: int, resume: bool = Fals
     config's size when None."""
     from tqdm import tqdm
 
-    out = Path(out)
-    trainer = Trainer(data, out, cfg, weights, sizes)
+    trainer = _open_run(data, Path(out), cfg, resume, weights, sizes, device)
     lead = trainer.rank == 0                 # only rank 0 writes the run folder
-    spec = {"train": asdict(cfg), "data": [str(d) for d in ([data] if isinstance(data, (str, Path)) else data)],
-            "weights": weights, "sizes": sizes}
-    if lead:
-        _check_run_folder(out, spec, resume)
-    if resume and (ckpt := latest_checkpoint(out)) is not None:
-        trainer.restore(ckpt)
-    if lead:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "train_config.json").write_text(json.dumps(spec, indent=1, sort_keys=True))
     rows, t0 = [], time.perf_counter()
     bar = tqdm(total=max_steps, initial=trainer.step, unit="step", desc="train", disable=not (progress and lead))
-    log = open(out / "metrics.jsonl", "a") if lead else None
-    curves = _Curves(rrd) if (lead and rrd is not None) else None
+    log = open(trainer.out / "metrics.jsonl", "a") if lead else None
+    curves = Curves(rrd) if (lead and rrd is not None) else None
     try:
         for batch in trainer.batches():
             if trainer.step >= max_steps:
@@ -240,112 +258,69 @@ def train(data, out: Path, cfg: TrainConfig, max_steps: int, resume: bool = Fals
             rows.append(row)
             bar.update(1)
             bar.set_postfix(loss=f"{value:.4f}")
-            # every rank stops at the same step: rank 0's clock decides
-            out_of_time = _any_rank(max_seconds is not None and time.perf_counter() - t0 >= max_seconds,
-                                    trainer.world)
+            # every rank stops at the same step: when any rank's clock has run out
+            out_of_time = D.any_rank(max_seconds is not None and time.perf_counter() - t0 >= max_seconds,
+                                     trainer.world)
             if lead:
                 log.write(json.dumps(row) + "\n")
                 if curves is not None:
                     curves.log(row)
-                if trainer.step % cfg.checkpoint_every == 0 or trainer.step >= max_steps or out_of_time:
-                    log.flush()
-                    trainer.save()
-                    if curves is not None:      # a sample video beside the curves, per checkpoint
-                        curves.log_sample(trainer, batch)
+            if trainer.step % cfg.checkpoint_every == 0 or trainer.step >= max_steps or out_of_time:
+                _checkpoint(trainer, log, curves, batch)
             if out_of_time:
                 break
     finally:
         bar.close()
-        if log is not None:
-            log.close()
-        if curves is not None:
-            curves.close()
+        for f in (log, curves):
+            if f is not None:
+                f.close()
     return rows
 
 
-class _Curves:
-    """Loss curves in a rerun recording (timeline "step")."""
-
-    def __init__(self, path: Path):
-        import rerun as rr
-
-        self.rr = rr
-        self.rec = rr.RecordingStream("world_model_train")
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        self.rec.set_sinks(rr.FileSink(str(path)))
-
-    def log(self, row: dict) -> None:
-        self.rec.set_time("step", sequence=row["step"])
-        for name in ("loss", "rgb", "depth", "normal", "grad_norm"):
-            self.rec.log(f"train/{name}", self.rr.Scalars(row[name]))
-
-    def log_sample(self, trainer: "Trainer", batch: dict, steps: int = 10) -> None:
-        """The current model's prediction for the batch's first clip (RGB | depth | normals over the
-        truth), as images on the "frame" timeline under samples/step_N."""
-        from . import modalities as M
-        from .sample import Guidance, sample
-
-        one = {k: (v[:1] if hasattr(v, "shape") or isinstance(v, list) else v) for k, v in batch.items()}
-        b = batches.make_batch(one, trainer.codec)
-        text = trainer.text(b.prompts)
-        z = sample(trainer.model.eval(), trainer.schedule, b.cond[:, :1], b.z.shape[1], text, seed=0,
-                   steps=steps, guidance=Guidance(1.0, 1.0))
-        trainer.model.train()
-        pred, truth = batches.decode(trainer.codec, z)[0], batches.images(one)[0]
-        for t in range(pred.shape[0]):
-            self.rec.set_time("frame", sequence=t)
-            rows = [torch.cat([v[t, 0:3], v[t, 3:6], v[t, 6:9]], dim=2) for v in (pred, truth)]
-            img = M.image_to_rgb(torch.cat(rows, dim=1)[None, None])[0, 0].permute(1, 2, 0).numpy()
-            self.rec.log(f"samples/step_{trainer.step:06d}", self.rr.Image(img))
-
-    def close(self) -> None:
-        self.rec.flush()
-        self.rec.disconnect()
+def _open_run(data, out: Path, cfg: TrainConfig, resume: bool, weights, sizes, device: str) -> Trainer:
+    """The trainer, resumed from the run folder's latest checkpoint with --resume (every rank reads
+    it); rank 0 checks and records the run's identity."""
+    paths = [data] if isinstance(data, (str, Path)) else data
+    spec = {"train": run_identity(cfg), "data": [str(d) for d in paths], "weights": weights, "sizes": sizes}
+    if int(os.environ.get("RANK", "0")) == 0:
+        check_run_folder(out, spec, resume)      # before any rank builds a model
+    trainer = Trainer(data, out, cfg, weights, sizes, device)
+    if resume and (ckpt := latest_checkpoint(out)) is not None:
+        trainer.restore(ckpt)
+    if trainer.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "train_config.json").write_text(json.dumps(spec, indent=1, sort_keys=True))
+    return trainer
 
 
-def _size(text: str) -> tuple[int, int, int]:
-    parts = text.lower().split("x")
-    if len(parts) != 3 or not all(p.isdigit() and 0 < int(p) <= 4096 for p in parts):
-        raise InputError(f"--sizes {text!r}: expected HxWxFRAMES, e.g. 32x32x9")
-    return int(parts[0]), int(parts[1]), int(parts[2])
+def _checkpoint(trainer: Trainer, log, curves, batch: dict) -> None:
+    """A checkpoint (every rank: gathering is collective) and, with --rrd, a sample video beside
+    the curves (one process, or DDP's rank 0; a sharded model would need every rank to sample)."""
+    if log is not None:
+        log.flush()
+    trainer.save()
+    if curves is not None and not D.is_sharded(trainer.model):
+        curves.log_sample(trainer, batch)
 
 
-def _init_distributed() -> tuple[int, int]:
-    """(rank, world size): from torchrun's environment (gloo on CPU, nccl on CUDA), else (0, 1)."""
-    import os
-
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world <= 1:
-        return 0, 1
-    import torch.distributed as dist
-
-    if not dist.is_initialized():
-        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
-    return dist.get_rank(), dist.get_world_size()
+def _check_config(cfg: TrainConfig) -> None:
+    batches.check_modalities(cfg.modalities)
+    if cfg.precision not in PRECISIONS:
+        raise InputError(f"precision must be one of {', '.join(PRECISIONS)}, got {cfg.precision!r}")
+    if cfg.parallel not in D.PARALLEL:
+        raise InputError(f"parallel must be one of {', '.join(D.PARALLEL)}, got {cfg.parallel!r}")
 
 
-def _sum_over_ranks(x: torch.Tensor, world: int) -> torch.Tensor:
-    if world > 1:
-        import torch.distributed as dist
+def _device(name: str, world: int) -> torch.device:
+    """The training device; under torchrun "auto" and "cuda" mean this process's GPU (LOCAL_RANK)."""
+    from dataengine.models.device import resolve_device
 
-        x = x.clone()
-        dist.all_reduce(x)
-    return x
-
-
-def _any_rank(flag: bool, world: int) -> bool:
-    return bool(_sum_over_ranks(torch.tensor([float(flag)]), world)[0] > 0)
-
-
-def _check_run_folder(out: Path, spec: dict, resume: bool) -> None:
-    """A run folder is continued only with --resume and the same data and configuration."""
-    saved = out / "train_config.json"
-    if not saved.is_file():
-        return
-    if not resume:
-        raise InputError(f"{out}: holds a training run; pass --resume to continue it or choose another --out")
-    if json.loads(saved.read_text()) != json.loads(json.dumps(spec)):
-        raise InputError(f"{out}: was trained with another configuration or data ({saved}); resume with the same")
+    device = resolve_device(name, "world-model train --device")
+    if device.type == "cuda" and device.index is None and world > 1:
+        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
+    if device.type == "cuda":
+        torch.cuda.set_device(device)
+    return device
 
 
 def _text_encoder(mcfg, t5: str | None):
@@ -356,79 +331,3 @@ def _text_encoder(mcfg, t5: str | None):
         raise InputError(f"the model takes {mcfg.text_dim}-d text tokens, the text encoder "
                          f"{text.describe()['name']} gives {text.dim}-d" + ("" if t5 else " (give --t5 DIR)"))
     return text
-
-
-def _flatten_optimizer(opt_state: dict) -> dict[str, torch.Tensor]:
-    out = {}
-    for pid, st in opt_state["state"].items():
-        for name, value in st.items():
-            if torch.is_tensor(value):
-                out[f"{pid}.{name}"] = value
-    return out
-
-
-def _optimizer_meta(opt_state: dict) -> dict:
-    scalars = {str(pid): {k: v for k, v in st.items() if not torch.is_tensor(v)}
-               for pid, st in opt_state["state"].items()}
-    return {"param_groups": opt_state["param_groups"], "scalars": scalars}
-
-
-def _unflatten_optimizer(tensors: dict[str, torch.Tensor], meta: dict) -> dict:
-    state: dict[int, dict] = {}
-    for key, value in tensors.items():
-        pid, name = key.split(".", 1)
-        state.setdefault(int(pid), {})[name] = value
-    for pid, scalars in meta["scalars"].items():
-        state.setdefault(int(pid), {}).update(scalars)
-    return {"state": state, "param_groups": meta["param_groups"]}
-
-
-# -- the `world-model train` verb (world_model/cli.py) ---------------------------------------------
-
-def add_arguments(p) -> None:
-    p.add_argument("data", nargs="+", help="dataset folder(s), manifest(s) or shard(s): their train "
-                   "splits; several are mixed (--weights)")
-    p.add_argument("--weights", type=float, nargs="+", help="sampling rate per dataset (default: equal)")
-    p.add_argument("--sizes", nargs="+", help="HxWxFRAMES per dataset (default: the preset's), e.g. "
-                   "32x32x9 48x64x5; batches hold clips of one size")
-    p.add_argument("--preset", default="tiny", choices=sorted(TRAIN_PRESETS), help="model and run preset")
-    p.add_argument("--out", required=True, type=Path, help="run folder (config, checkpoints, metrics)")
-    p.add_argument("--max-steps", type=int, required=True, help="stop after N optimizer steps in all")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out")
-    p.add_argument("--batch-size", type=int, help="clips per step (default: the preset's)")
-    p.add_argument("--seed", type=int, help="run seed (default 0)")
-    p.add_argument("--rrd", type=Path, help="also log loss curves to this rerun .rrd recording")
-    p.add_argument("--vae", help="a local AutoencoderKLCogVideoX folder (latents for full-size presets)")
-    p.add_argument("--t5", help="a local T5 encoder folder (text for the paper preset)")
-    p.add_argument("--modalities", nargs="+", choices=batches.MODALITIES,
-                   help="what the model learns (default all three; `rgb`: the RGB-only twin that Table 2's "
-                   "post-hoc estimation baseline uses)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-
-
-def run(args) -> int:
-    from dataclasses import replace
-
-    if args.max_steps < 1:
-        raise InputError(f"--max-steps must be at least 1, got {args.max_steps}")
-    cfg = TRAIN_PRESETS[args.preset]
-    overrides = {k: v for k, v in (("batch_size", args.batch_size), ("seed", args.seed), ("vae", args.vae),
-                                   ("t5", args.t5),
-                                   ("modalities", args.modalities and batches.check_modalities(args.modalities)))
-                 if v is not None}
-    if overrides.get("batch_size", 1) < 1:
-        raise InputError(f"--batch-size must be at least 1, got {args.batch_size}")
-    data = args.data[0] if len(args.data) == 1 else args.data
-    for name in ("weights", "sizes"):
-        given = getattr(args, name)
-        if given is not None and len(given) != len(args.data):
-            raise InputError(f"--{name}: {len(given)} values for {len(args.data)} datasets")
-    sizes = [_size(s) for s in args.sizes] if args.sizes else None
-    rows = train(data, args.out, replace(cfg, **overrides), args.max_steps, args.resume,
-                 progress=not args.quiet, rrd=args.rrd, weights=args.weights, sizes=sizes)
-    last = rows[-1] if rows else {"step": args.max_steps, "loss": float("nan")}
-    import os
-
-    if os.environ.get("RANK", "0") == "0":
-        print(f"trained to step {last['step']} (loss {last['loss']:.4g}); run in {args.out}")
-    return 0

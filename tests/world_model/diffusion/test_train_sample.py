@@ -119,9 +119,7 @@ def test_generate_names_bad_inputs(tmp_path, capsys):
     assert "no checkpoint" in capsys.readouterr().err
 
 
-def test_two_torchrun_processes_match_one_process(built_dataset, tmp_path):
-    """Real torchrun with 2 gloo ranks (127.0.0.1): the same losses as one process with the same
-    global batch (every rank prepares the global batch, trains on its half; DDP averages)."""
+def _torchrun(args: list[str], nproc: int = 2):
     import socket
     import subprocess
     import sys
@@ -129,18 +127,37 @@ def test_two_torchrun_processes_match_one_process(built_dataset, tmp_path):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    common = ["train", str(built_dataset), "--max-steps", "3", "--batch-size", "4", "--quiet"]
-    one = subprocess.run([sys.executable, "-m", "world_model.cli", *common, "--out", str(tmp_path / "one")],
-                         capture_output=True, text=True, timeout=300)
-    two = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2",
-                          "--master_addr", "127.0.0.1", "--master_port", str(port), "-m", "world_model.cli",
-                          *common, "--out", str(tmp_path / "two")], capture_output=True, text=True, timeout=300)
-    assert one.returncode == 0, one.stderr[-2000:]
-    assert two.returncode == 0, two.stderr[-2000:]
-    losses = [[json.loads(line)["loss"] for line in (tmp_path / d / "metrics.jsonl").read_text().splitlines()]
-              for d in ("one", "two")]
-    assert len(losses[0]) == 3 and losses[0] == pytest.approx(losses[1], rel=1e-5)
-    assert two.stdout.count("trained to step 3") == 1        # rank 0 alone reports and writes
+    launcher = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", str(nproc),
+                "--master_addr", "127.0.0.1", "--master_port", str(port)] if nproc > 1 else [sys.executable]
+    done = subprocess.run([*launcher, "-m", "world_model.cli", *args], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return done
+
+
+def _losses(run) -> list[float]:
+    return [json.loads(line)["loss"] for line in (run / "metrics.jsonl").read_text().splitlines()]
+
+
+def test_ddp_and_fsdp_on_two_ranks_match_one_process_and_fsdp_resumes_in_one(built_dataset, tmp_path):
+    """Real torchrun with 2 gloo ranks (127.0.0.1): DDP and FSDP (sharded weights, gradients and
+    optimizer state) give the losses of one process with the same global batch (every rank
+    prepares the global batch and trains on its half). FSDP's checkpoint is full, so one process
+    resumes it with the uninterrupted run's losses and weights."""
+    from safetensors.torch import load_file
+
+    common = ["train", str(built_dataset), "--batch-size", "4", "--quiet"]
+    _torchrun([*common, "--max-steps", "3", "--out", str(tmp_path / "one")], nproc=1)
+    ddp = _torchrun([*common, "--max-steps", "3", "--out", str(tmp_path / "ddp")])
+    _torchrun([*common, "--max-steps", "2", "--parallel", "fsdp", "--out", str(tmp_path / "fsdp")])
+    _torchrun([*common, "--max-steps", "3", "--resume", "--out", str(tmp_path / "fsdp")], nproc=1)
+    assert len(_losses(tmp_path / "one")) == 3
+    assert _losses(tmp_path / "one") == pytest.approx(_losses(tmp_path / "ddp"), rel=1e-5)
+    assert ddp.stdout.count("trained to step 3") == 1        # rank 0 alone reports and writes
+    assert _losses(tmp_path / "one") == pytest.approx(_losses(tmp_path / "fsdp"), rel=1e-4)
+    one = load_file(tmp_path / "one" / "checkpoints" / "step-000003" / "model.safetensors")
+    resumed = load_file(tmp_path / "fsdp" / "checkpoints" / "step-000003" / "model.safetensors")
+    assert one.keys() == resumed.keys()
+    assert all(torch.allclose(one[k], resumed[k], atol=1e-5) for k in one)
 
 
 def test_sample_clips_writes_one_sample_per_clip_and_seed(built_dataset, tmp_path, capsys):

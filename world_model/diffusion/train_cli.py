@@ -1,0 +1,72 @@
+"""`world-model train DATA --preset P --out RUN --max-steps N [--resume]`: the CLI of train.py
+(world_model/cli.py dispatches here). Usage is checked before any model or data is touched."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from dataengine.errors import InputError
+
+from . import batches
+from .distributed import PARALLEL
+from .train import TRAIN_PRESETS, train
+
+
+def _size(text: str) -> tuple[int, int, int]:
+    parts = text.lower().split("x")
+    if len(parts) != 3 or not all(p.isdigit() and 0 < int(p) <= 4096 for p in parts):
+        raise InputError(f"--sizes {text!r}: expected HxWxFRAMES, e.g. 32x32x9")
+    return int(parts[0]), int(parts[1]), int(parts[2])
+
+
+def add_arguments(p) -> None:
+    p.add_argument("data", nargs="+", help="dataset folder(s), manifest(s) or shard(s): their train "
+                   "splits; several are mixed (--weights)")
+    p.add_argument("--weights", type=float, nargs="+", help="sampling rate per dataset (default: equal)")
+    p.add_argument("--sizes", nargs="+", help="HxWxFRAMES per dataset (default: the preset's), e.g. "
+                   "32x32x9 48x64x5; batches hold clips of one size")
+    p.add_argument("--preset", default="tiny", choices=sorted(TRAIN_PRESETS), help="model and run preset")
+    p.add_argument("--out", required=True, type=Path, help="run folder (config, checkpoints, metrics)")
+    p.add_argument("--max-steps", type=int, required=True, help="stop after N optimizer steps in all")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--batch-size", type=int, help="clips per step (default: the preset's)")
+    p.add_argument("--seed", type=int, help="run seed (default 0)")
+    p.add_argument("--rrd", type=Path, help="also log loss curves to this rerun .rrd recording")
+    p.add_argument("--vae", help="a local AutoencoderKLCogVideoX folder (latents for full-size presets)")
+    p.add_argument("--t5", help="a local T5 encoder folder (text for the paper preset)")
+    p.add_argument("--modalities", nargs="+", choices=batches.MODALITIES,
+                   help="what the model learns (default all three; `rgb`: the RGB-only twin that Table 2's "
+                   "post-hoc estimation baseline uses)")
+    p.add_argument("--device", default="auto", help="auto (CUDA when torch sees one; cuda:LOCAL_RANK under "
+                   "torchrun), cpu, cuda, cuda:1 (not part of the run's identity: resume anywhere)")
+    p.add_argument("--parallel", choices=PARALLEL, help="under torchrun: ddp (default) or fsdp (sharded "
+                   "weights, gradients and optimizer state; the paper preset's default)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args) -> int:
+    from dataclasses import replace
+
+    if args.max_steps < 1:
+        raise InputError(f"--max-steps must be at least 1, got {args.max_steps}")
+    cfg = TRAIN_PRESETS[args.preset]
+    overrides = {k: v for k, v in (("batch_size", args.batch_size), ("seed", args.seed), ("vae", args.vae),
+                                   ("t5", args.t5), ("parallel", args.parallel),
+                                   ("modalities", args.modalities and batches.check_modalities(args.modalities)))
+                 if v is not None}
+    if overrides.get("batch_size", 1) < 1:
+        raise InputError(f"--batch-size must be at least 1, got {args.batch_size}")
+    data = args.data[0] if len(args.data) == 1 else args.data
+    for name in ("weights", "sizes"):
+        given = getattr(args, name)
+        if given is not None and len(given) != len(args.data):
+            raise InputError(f"--{name}: {len(given)} values for {len(args.data)} datasets")
+    sizes = [_size(s) for s in args.sizes] if args.sizes else None
+    rows = train(data, args.out, replace(cfg, **overrides), args.max_steps, args.resume,
+                 progress=not args.quiet, rrd=args.rrd, weights=args.weights, sizes=sizes, device=args.device)
+    last = rows[-1] if rows else {"step": args.max_steps, "loss": float("nan")}
+    import os
+
+    if os.environ.get("RANK", "0") == "0":
+        print(f"trained to step {last['step']} (loss {last['loss']:.4g}); run in {args.out}")
+    return 0
