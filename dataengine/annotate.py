@@ -28,6 +28,11 @@ DEFAULT_ESTIMATORS = {"depth": "sensor", "normals": "from_depth", "flow": "openc
 MCAP_OPTIONS = ("color_topic", "depth_topic", "camera_info_topic", "joint_states_topic",
                 "instruction_topic", "marker_topic", "split", "gap_s")
 FRAME_OPTIONS = ("num_frames", "fps", "resize", "crop", "fov_deg")
+# frame folders: command-line option -> frame_folder parameter (bring your own depth and normals)
+GEOMETRY_OPTIONS = (("frames_fps", "source_fps"), ("depth_folder", "depth_subfolder"),
+                    ("depth_kind", "depth_kind"), ("depth_scale", "depth_scale"),
+                    ("depth_invert", "depth_invert"), ("normals_folder", "normal_subfolder"),
+                    ("normals_convention", "normal_convention"))
 
 
 def classify_inputs(paths: list[str]) -> dict[str, list[str]]:
@@ -86,8 +91,9 @@ def make_recipe(args) -> dict[str, Any]:
     for kind, paths in classify_inputs(args.paths).items():
         params = _source_params(kind, args)
         params["paths"] = paths
+        type_name = "tesseract" if kind == "video" and args.layout == "tesseract" else kind
         sources.append({"name": {"video": "videos", "mcap": "logs", "frame_folder": "frames"}[kind],
-                        "type": kind, "params": params})
+                        "type": type_name, "params": params})
     recipe = {"name": _recipe_name(args), "seed": 0, "sources": sources,
               "annotators": _annotators(args), "executor": {"workers": args.workers},
               "on_error": args.on_error, "shards": {"episodes_per_task": args.episodes_per_task}}
@@ -106,8 +112,10 @@ def _source_params(kind: str, args) -> dict[str, Any]:
             params[key] = list(getattr(args, key)) if key in ("resize", "crop") else getattr(args, key)
     if kind == "mcap":
         params.update({k: getattr(args, k) for k in MCAP_OPTIONS if getattr(args, k) is not None})
-    if kind == "frame_folder" and args.frames_fps is not None:
-        params["source_fps"] = args.frames_fps
+    if kind == "frame_folder":
+        for opt, key in GEOMETRY_OPTIONS:
+            if getattr(args, opt) is not None:
+                params[key] = getattr(args, opt)
     return params
 
 
@@ -168,6 +176,10 @@ def run_annotate(args) -> int:
         return 0
     summary = build(recipe, args.out, overwrite=args.overwrite, progress=not args.quiet)
     print(summary.text())
+    from .annotators.report import modality_lines
+
+    for line in modality_lines(summary.root, recipe):   # what each modality got, and what was skipped
+        print(f"  {line}")
     return 0
 
 
@@ -199,6 +211,17 @@ def add_arguments(p) -> None:
     p.add_argument("--crop", type=side, nargs=2, metavar=("H", "W"), help="centre crop after resize")
     p.add_argument("--fov-deg", type=float, help="vertical field of view assumed without camera info")
     p.add_argument("--frames-fps", type=float, help="capture rate of frame folders (default 10)")
+    p.add_argument("--layout", choices=["rgb", "tesseract"], default="rgb",
+                   help="videos: plain RGB, or TesserAct's side-by-side RGB | depth | normals")
+    p.add_argument("--depth-folder", metavar="NAME", help="frame folders: subfolder with per-frame depth")
+    p.add_argument("--depth-kind", choices=["metric", "relative", "disparity"],
+                   help="what --depth-folder holds (default metric)")
+    p.add_argument("--depth-scale", type=float, help="metric depth: metres per stored unit (default 0.001)")
+    p.add_argument("--depth-invert", action="store_true", default=None,
+                   help="relative depth stored as 1 - relative (near bright)")
+    p.add_argument("--normals-folder", metavar="NAME", help="frame folders: subfolder with per-frame normals")
+    p.add_argument("--normals-convention", choices=["opencv", "opengl"],
+                   help="axes of --normals-folder images (default opencv)")
     for opt in MCAP_OPTIONS:
         kind = float if opt == "gap_s" else str
         p.add_argument("--" + opt.replace("_", "-"), type=kind, help=f"MCAP logs: {opt}")

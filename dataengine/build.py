@@ -9,6 +9,7 @@ at any moment and rerun ends with exactly the samples of a clean build.
 from __future__ import annotations
 
 import fcntl
+import shutil
 import sys
 import time
 from contextlib import contextmanager
@@ -17,6 +18,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from .annotators.preflight import check_annotators
 from .errors import InputError
 from .executors import make_executor
 from .manifest import MANIFEST, build_manifest, write_manifest
@@ -66,8 +68,9 @@ def episode_counts(recipe: Recipe) -> dict[str, int]:
     return counts
 
 
-def prepare_output(recipe: Recipe, store, overwrite: bool) -> None:
-    """Create the output or check that it holds an unfinished build of the same recipe."""
+def prepare_output(recipe: Recipe, store, overwrite: bool) -> bool:
+    """Create the output or check that it holds an unfinished build of the same recipe; True when
+    this call started the build (the folder held none)."""
     if overwrite:
         store.remove_all()
     stored = store.read_bytes(RECIPE_FILE)
@@ -84,6 +87,20 @@ def prepare_output(recipe: Recipe, store, overwrite: bool) -> None:
     elif store.exists():
         raise InputError(f"{store.url}: exists and is not a dataengine build folder; choose another --out")
     store.write_atomic(RECIPE_FILE, recipe.to_yaml().encode())
+    return stored is None
+
+
+def _forget_unstarted_build(store, had_folder: bool) -> None:
+    """A build this run started that stopped before any task finished leaves nothing: its
+    recipe.yaml would refuse the next command with other options ("holds a build of a different
+    recipe") while holding no sample worth resuming. Once a task has finished, all is kept."""
+    if any(n.endswith(".json") and not n.startswith(".") for n in store.listdir(PROGRESS_DIR)):
+        return
+    if store.remote or not had_folder:
+        store.remove_all()
+        return
+    for child in list(store.root.iterdir()):   # the user's own (empty) folder stays
+        shutil.rmtree(child) if child.is_dir() else child.unlink(missing_ok=True)
 
 
 def finished_results(store, tasks: list[Task]) -> dict[str, TaskResult]:
@@ -126,11 +143,18 @@ def build(recipe: Recipe, out: str | Path | None = None, overwrite: bool = False
     s3://bucket/prefix; default ./data/<recipe name>)."""
     store = make_store(out if out is not None else Path("data") / recipe.name)
     counts = episode_counts(recipe)  # before anything is written: a bad source fails here
+    check_annotators(recipe)         # and a bad weights folder
     tasks = plan_tasks(recipe, counts)
     try:
         with build_lock(store):
-            prepare_output(recipe, store, overwrite)
-            return _run(recipe, store, tasks, progress)
+            had_folder = store.remote or store.root.is_dir()
+            fresh = prepare_output(recipe, store, overwrite)
+            try:
+                return _run(recipe, store, tasks, progress)
+            except BaseException:
+                if fresh:
+                    _forget_unstarted_build(store, had_folder)
+                raise
     except OSError as exc:   # read-only or full output, ...: finished tasks stay valid for a rerun
         _drop_own_temps(store)
         raise output_error(exc, f"{store.url}: build stopped",

@@ -70,6 +70,12 @@ class _EstimatedAnnotator:
     def identity(self) -> dict:
         return self.estimator.identity()
 
+    def check_ready(self) -> None:
+        """The estimator's own readiness check (weights folders), when it has one."""
+        check = getattr(self.estimator, "check_ready", None)
+        if check is not None:
+            check()
+
     def annotate(self, episode: Episode) -> Episode:
         # A pass-through estimator (sensor depth) checks and marks what the camera already has.
         passthrough = getattr(self.estimator, "passthrough", False)

@@ -17,10 +17,11 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
+from ..models.device import resolve_device
+from ..models.weights import folder_identity
 from .base import DepthResult, EstimatorParams
 from .temporal import align_windows, normalise_clip
-from ..models.device import resolve_device
-from ..models.weights import check_folder, folder_identity
+from .weights_check import check_weights
 
 
 class DepthAnything:
@@ -43,19 +44,22 @@ class DepthAnything:
         if self._identity is None:
             import transformers
 
-            check_folder(self.params.weights, "depth_anything", files=("preprocessor_config.json",))
+            self.check_ready()
             params = self.params.model_dump(mode="json")
             params.pop("weights")
             self._identity = {"name": "depth_anything", "version": f"transformers {transformers.__version__}",
                               "weights": folder_identity(self.params.weights), "params": params}
         return self._identity
 
+    def check_ready(self):
+        """The weights folder, checked before any work (annotators/preflight.py)."""
+        return check_weights(self.params.weights, "depth_anything", files=("preprocessor_config.json",))
+
     def _load(self):
         if self._model is None:
             from transformers import AutoImageProcessor, AutoModelForDepthEstimation
 
-            folder = check_folder(self.params.weights, "depth_anything",
-                                  files=("preprocessor_config.json",))
+            folder = self.check_ready()
             self._device = resolve_device(self.params.device, "depth_anything")
             self._processor = AutoImageProcessor.from_pretrained(folder, local_files_only=True)
             model = AutoModelForDepthEstimation.from_pretrained(folder, local_files_only=True)

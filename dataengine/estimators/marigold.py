@@ -20,10 +20,11 @@ import numpy as np
 from pydantic import Field
 
 from ..geometry import normals_from_opengl
+from ..models.device import resolve_device
+from ..models.weights import folder_identity
 from .base import DepthResult, EstimatorParams, NormalResult
 from .temporal import align_windows, normalise_clip
-from ..models.device import resolve_device
-from ..models.weights import check_folder, folder_identity
+from .weights_check import check_weights
 
 COMPONENTS = ("unet", "vae", "scheduler", "text_encoder", "tokenizer")
 
@@ -54,19 +55,23 @@ class _Marigold:
         if self._identity is None:
             import diffusers
 
-            check_folder(self.params.weights, self.name, ("model_index.json",), COMPONENTS)
+            self.check_ready()
             params = self.params.model_dump(mode="json")
             params.pop("weights")
             self._identity = {"name": self.name, "version": f"diffusers {diffusers.__version__}",
                               "weights": folder_identity(self.params.weights), "params": params}
         return self._identity
 
+    def check_ready(self):
+        """The pipeline folder, checked before any work (annotators/preflight.py)."""
+        return check_weights(self.params.weights, self.name, ("model_index.json",), COMPONENTS)
+
     def _load(self):
         if self._pipe is None:
             import diffusers
             import torch
 
-            folder = check_folder(self.params.weights, self.name, ("model_index.json",), COMPONENTS)
+            folder = self.check_ready()
             self._device = resolve_device(self.params.device, self.name)
             self._dtype = getattr(torch, self.params.dtype)
             cls = getattr(diffusers, self.pipeline_class)

@@ -124,3 +124,17 @@ def test_sigkill_at_any_moment_then_resume_gives_the_clean_samples(tmp_path):
     m_clean = json.loads((clean / "manifest.json").read_text())
     m_killed = json.loads((killed / "manifest.json").read_text())
     assert m_clean["shards"] == m_killed["shards"] and m_clean["totals"] == m_killed["totals"]
+
+
+def test_a_build_stopped_before_any_task_finished_leaves_nothing_to_block_a_rerun(tmp_path, failing_source):
+    """Once a task has finished the folder is a resumable build; before that, nothing is worth
+    keeping and a recipe.yaml would refuse the next command with other options."""
+    with pytest.raises(BuildError):
+        build(_failing_recipe("stop"), tmp_path / "kept", progress=False)    # task 0 done, task 1 failed
+    assert (tmp_path / "kept" / "recipe.yaml").exists() and list((tmp_path / "kept" / "_progress").iterdir())
+    src = {"name": "bad", "type": "failing", "episodes": 4,
+           "params": {"frames": 3, "height": 16, "width": 16, "fail_on": [0]}}
+    with pytest.raises(BuildError, match="bad-000000"):
+        build(parse_recipe(tiny_recipe(sources=[src], splits={"train": 1.0})), tmp_path / "ds", progress=False)
+    assert not (tmp_path / "ds").exists()
+    assert build(_failing_recipe("skip"), tmp_path / "ds", progress=False).samples == 6
