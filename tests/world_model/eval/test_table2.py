@@ -10,6 +10,17 @@ import pytest
 from world_model.eval.table2 import depth_scores, markdown, oracle, point_cloud, rgb_scores, score_clip, summarise
 
 
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Tiny models on a shared machine: two spinning threads per process ran 13x slower than one."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 def _truth(T=3, H=16, W=16):
     rng = np.random.default_rng(0)
     depth = 1.0 + rng.random((T, H, W))
