@@ -3,6 +3,7 @@
     world-model generate --image first.png --instruction "open the drawer" --run RUN --out DIR
                          [--depth D.npy] [--normal N.npy] [--embodiment franka_panda] [--seed S]
                          [--frames F] [--steps N] [--no-guidance] [--reconstruct --near M --far M]
+                         [--layout dataset|tesseract]
 
 DIR is a dataset folder (one sample: rgb, relative depth with 0 = near, normals in the OpenCV
 camera frame; `open_dataset`, `dataengine inspect` and `world-model reconstruct` take it as it is)
@@ -11,7 +12,8 @@ plus DIR/preview.mp4, RGB | depth | normals side by side. The first frame's dept
 conditioning is zero, as for the 5 % of training samples whose conditioning was dropped.
 The same run, inputs and seed give the same sample. `--reconstruct` chains `world-model
 reconstruct` (DIR/recon: refined depth and per-frame point clouds), mapping the relative depth to
-metres with --near/--far.
+metres with --near/--far. `--layout tesseract` also writes DIR/tesseract/<id>.mp4 (+ .json sidecar
+with the instruction) in TesserAct's published layout, which the `tesseract` source reads back.
 """
 
 from __future__ import annotations
@@ -93,8 +95,12 @@ def _load_npy(path: Path, ndim: int) -> np.ndarray:
 
 def generate(run: Path, image: Path, instruction: str, out: Path, embodiment: str = "franka_panda",
              depth: Path | None = None, normal: Path | None = None, seed: int = 0,
-             frames: int | None = None, steps: int | None = None, guidance: Guidance = Guidance()) -> Path:
+             frames: int | None = None, steps: int | None = None, guidance: Guidance = Guidance(),
+             layout: str = "dataset") -> Path:
     model, schedule, codec, text_encoder, cfg, ckpt = load_run(run)
+    if layout == "tesseract" and len(run_modalities(cfg)) < 3:
+        raise InputError(f"--layout tesseract needs depth and normals; {run} predicts "
+                         f"{', '.join(run_modalities(cfg))} only")
     H, W, F = cfg["height"], cfg["width"], frames or cfg["frames"]
     item = first_frame(image, depth, normal, (H, W))
     item.update(instruction=instruction, embodiment=embodiment)
@@ -110,6 +116,8 @@ def generate(run: Path, image: Path, instruction: str, out: Path, embodiment: st
 
     out = write_episodes([episode], out, "generated", seed=seed, description=description)
     _preview(out / "preview.mp4", episode.cameras[0])
+    if layout == "tesseract":
+        _write_tesseract(out / "tesseract", episode)
     (out / "generation.json").write_text(json.dumps(description, indent=1, sort_keys=True))
     return out
 
@@ -156,6 +164,19 @@ def _preview(path: Path, cam) -> None:
     writer.release()
 
 
+def _write_tesseract(folder: Path, episode) -> Path:
+    """The sample as TesserAct's inference writes it: one side-by-side H.264 video (and a sidecar
+    the `tesseract` source's `instruction_file: sidecar` reads)."""
+    from dataengine.sources.rgbdn_video import join_rgbdn, write_rgbdn_video
+
+    cam = episode.cameras[0]
+    folder.mkdir(parents=True, exist_ok=True)
+    sidecar = {"instruction": episode.instruction, "embodiment": episode.embodiment}
+    (folder / f"{episode.episode_id}.json").write_text(json.dumps(sidecar, indent=1))
+    return write_rgbdn_video(folder / f"{episode.episode_id}.mp4",
+                             join_rgbdn(cam.rgb, cam.depth, cam.normal), episode.fps)
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--image", required=True, type=Path, help="the first frame (PNG/JPEG)")
     p.add_argument("--instruction", required=True, help="what the robot should do")
@@ -165,6 +186,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--depth", type=Path, help="first frame's depth, .npy [H, W] metres")
     p.add_argument("--normal", type=Path, help="first frame's normals, .npy [H, W, 3], OpenCV camera frame")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--layout", choices=["dataset", "tesseract"], default="dataset",
+                   help="tesseract: also DIR/tesseract/<id>.mp4, TesserAct's RGB | depth | normals video")
     p.add_argument("--frames", type=int, help="frames to generate (default: the run's)")
     p.add_argument("--steps", type=int, help="sampling steps (default 50)")
     p.add_argument("--no-guidance", action="store_true", help="one pass per step (s_text = s_image = 1)")
@@ -184,8 +207,9 @@ def run(args) -> int:
             raise InputError(f"--{name} must be at least 1")
     guidance = Guidance(1.0, 1.0) if args.no_guidance else Guidance()
     out = generate(args.run, args.image, args.instruction, args.out, args.embodiment, args.depth,
-                   args.normal, args.seed, args.frames, args.steps, guidance)
-    print(f"wrote {out} (one sample) and {out / 'preview.mp4'}")
+                   args.normal, args.seed, args.frames, args.steps, guidance, args.layout)
+    print(f"wrote {out} (one sample) and {out / 'preview.mp4'}"
+          + (f"; TesserAct layout in {out / 'tesseract'}" if args.layout == "tesseract" else ""))
     if args.reconstruct:
         from world_model.cli import main
 

@@ -60,3 +60,24 @@ def test_a_written_tesseract_video_reads_back_through_the_tesseract_source(tmp_p
     assert prov["depth"]["params"]["stored_as"] == "1 - relative (near bright)"
     assert prov["normal"]["params"]["convention"] == "opengl"
     assert prov["normal"]["params"]["converted_to"] == "opencv"
+
+
+def test_generate_layout_tesseract_reads_back_through_annotate(tmp_path, capsys):
+    """generate's own writer (`--layout tesseract`) -> `dataengine annotate --layout tesseract`."""
+    from dataengine.cli import main
+    from dataengine.episode import CameraClip, Episode
+    from dataengine.geometry import intrinsics_from_fov
+    from world_model.diffusion.generate import _write_tesseract
+
+    rgb, rel, n = _geometry()
+    cam = CameraClip("generated", rgb, intrinsics_from_fov(W, H, 60), np.tile(np.eye(4), (T, 1, 1)),
+                     depth=rel, depth_kind="relative", normal=n)
+    _write_tesseract(tmp_path / "tess", Episode("gen-first", "generated", 0, 8.0, "push the ball", "franka_panda",
+                                                [cam]))
+    assert main(["annotate", str(tmp_path / "tess"), "--layout", "tesseract", "--instruction-file", "sidecar",
+                 "--out", str(tmp_path / "ds"), "--workers", "0", "--quiet"]) == 0
+    assert "depth: 1/1 episodes (rgbdn_side_by_side_video)" in capsys.readouterr().out
+    item = next(iter(open_dataset(tmp_path / "ds")))
+    assert item["instruction"] == "push the ball" and item["embodiment"] == "franka_panda"
+    assert np.abs(item["depth"][:, 0].numpy() - rel).mean() < 0.01
+    assert np.median(_angles(item["normal"].permute(0, 2, 3, 1).numpy(), n)) < 2.0
