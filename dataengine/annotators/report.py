@@ -16,10 +16,11 @@ from pathlib import Path
 # annotator family -> the modality it fills (a sample member and a provenance key)
 FAMILIES = {"depth": "depth", "normals": "normal", "flow": "flow"}
 HOW_TO_GET = {
-    ("depth", "sensor"): "no sensor depth; give --depth depth_anything --set depth.weights=DIR (or "
-                         "--depth marigold), or bring your own: frame folders with a depth/ subfolder",
+    ("depth", "sensor"): "no sensor depth; give --depth depth_anything --set depth.weights=DIR (or --depth "
+                         "marigold), bring your own (frame folders: --depth-folder NAME), or read TesserAct's "
+                         "side-by-side videos with --layout tesseract",
     ("normals", "from_depth"): "no metric depth to compute them from; give --normals marigold --set "
-                               "normals.weights=DIR, or bring your own: frame folders with a normals/ subfolder",
+                               "normals.weights=DIR, or bring your own (frame folders: --normals-folder NAME)",
 }
 
 
