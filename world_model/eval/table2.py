@@ -274,12 +274,15 @@ def evaluate_table2(run: Path, data: str, split: str | None = "val", samples_per
     from dataengine import open_dataset
     from dataengine.errors import InputError
     from world_model.diffusion.evaluate import predict
-    from world_model.diffusion.generate import load_run
+    from world_model.diffusion.generate import load_run, run_modalities
 
     from .fvd import FVDSet
 
     extra, fvd = extra or Baselines(), FVDSet(i3d)
     model, schedule, codec, text, cfg, ckpt = load_run(run)
+    if run_modalities(cfg) != ("rgb", "depth", "normal"):
+        raise InputError(f"{run}: learnt {', '.join(run_modalities(cfg))} only; Table 2 scores an RGB-DN run "
+                         "(an RGB-only twin goes to --rgb-only)")
     if extra.rgb_only is not None:
         extra.rgb_only.check_size((cfg["frames"], cfg["height"], cfg["width"]))
     ds = open_dataset(data, split=split, modalities=["rgb", "depth", "normal"], num_frames=cfg["frames"],

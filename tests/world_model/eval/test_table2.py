@@ -120,5 +120,6 @@ def test_evaluate_command_runs_every_baseline_and_writes_json_and_report(built_d
                  "--rgb-only", str(tmp_path / "run"), "--estimator", str(tmp_path / "est")]) == 2
     assert main(["evaluate", str(tmp_path / "run"), str(built_dataset), "--table", "2", "--json", str(out),
                  "--estimator", str(tmp_path / "est")]) == 2
+    assert main(["evaluate", str(tmp_path / "rgb"), str(built_dataset), "--table", "2", "--json", str(out)]) == 2
     assert main(["evaluate", str(tmp_path / "run"), str(built_dataset), "--table", "3", "--json", str(out),
                  "--source-camera", "wrist"]) == 2       # Table 3 needs the source camera (test_table3.py)
