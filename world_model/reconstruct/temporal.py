@@ -31,7 +31,8 @@ class ClipResult:
     dynamic: np.ndarray | None = None       # [T,H,W] bool
     background: np.ndarray | None = None    # [T,H,W] bool
     seconds_per_frame: list = field(default_factory=list)
-    iterations: list = field(default_factory=list)
+    iterations: list = field(default_factory=list)        # IRLS iterations per frame
+    cg_iterations: list = field(default_factory=list)     # CG iterations per frame, all IRLS steps
 
 
 def _check_clip(rgb, depth, normal, K, T_world_cam):
@@ -75,12 +76,16 @@ def _consistency_target(prev_refined, back, known, given, max_gap=MAX_CONSISTENC
     return np.where((warped > 0) & (given > 0) & (gap <= max_gap), warped, 0.0)
 
 
-def refine_frame(normal, mask, K, given, lam, target, weights: TemporalWeights, **solver):
-    """One frame's solve; returns (refined depth [H,W], IRLS iterations)."""
+def refine_frame(normal, mask, K, given, lam, target, weights: TemporalWeights, start=None, **solver):
+    """One frame's solve from start (default: the given depth); returns the BiniResult."""
     problem = BiniProblem(normal, mask, K)
-    res = solve_bini(problem, k=weights.k, z0=np.log(given[mask]), lam=lam[mask],
-                     target=target[mask], **solver)
-    return res.depth, res.iterations
+    z0 = np.log((given if start is None else start)[mask])
+    return solve_bini(problem, k=weights.k, z0=z0, lam=lam[mask], target=target[mask], **solver)
+
+
+# The solver settings before issue 18's speed work (the paper's initialisation, BiNI's stopping rule):
+# reconstruct_clip(..., **SOLVER_PAPER) is the baseline of benchmarks/reconstruct_real.py.
+SOLVER_PAPER = dict(init="given", tol=1e-4)
 
 
 def one_blas_thread():
@@ -97,7 +102,7 @@ def reconstruct_clip(rgb, depth, normal, K, T_world_cam, flow=None, flow_backwar
                      depth_kind="metric",
                      preset="rlbench", near=None, far=None, reference_depth=None,
                      valid=None, use_consistency=True, use_regularisation=True,
-                     make_points=True, on_frame=None, **solver) -> ClipResult:
+                     make_points=True, on_frame=None, init="given", **solver) -> ClipResult:
     """Refine a clip's depth with normals and flow, and build its 4D point cloud.
 
     rgb [T,H,W,3] uint8; depth [T,H,W] of depth_kind ("metric", "relative", "disparity": see
@@ -107,8 +112,11 @@ def reconstruct_clip(rgb, depth, normal, K, T_world_cam, flow=None, flow_backwar
     neither for DIS flow on the RGB. Forward flow is inverted by z-buffered splatting with the
     given depth; pixels without a previous-frame counterpart get no consistency term.
     preset: "rt1", "bridge", "rlbench" or weights. on_frame(i, seconds, iterations) is called after
-    each frame (progress).
+    each frame (progress). init: IRLS starts from the "given" depth (the paper) or, where the
+    consistency target exists, from the "previous" refined frame warped along the flow.
     """
+    if init not in ("given", "previous"):
+        raise ValueError(f"init must be 'given' or 'previous', got {init!r}")
     _check_clip(rgb, depth, normal, K, T_world_cam)
     w = get_preset(preset)
     given_all = to_metric(depth, depth_kind, near, far, reference_depth, valid)
@@ -124,8 +132,11 @@ def reconstruct_clip(rgb, depth, normal, K, T_world_cam, flow=None, flow_backwar
             given = np.where(ok_all[i], given_all[i], 1.0)
             warped = _consistency_target(out.depth[i - 1], back[i], known[i], given_all[i]) if i else None
             lam, target = _frame_terms(w, dyn[i], bg[i], given, warped, use_consistency, use_regularisation)
-            out.depth[i], its = refine_frame(normal[i], ok_all[i], K, given, lam, target, w, **solver)
+            start = np.where(warped > 0, warped, given) if init == "previous" and warped is not None else None
+            res = refine_frame(normal[i], ok_all[i], K, given, lam, target, w, start=start, **solver)
+            out.depth[i], its = res.depth, res.iterations
             out.iterations.append(its)
+            out.cg_iterations.append(res.cg_iterations)
             if make_points:
                 p, c = frame_points(out.depth[i], K, T_world_cam[i], rgb[i])
                 out.points.append(p)
