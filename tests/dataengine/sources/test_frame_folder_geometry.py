@@ -162,3 +162,21 @@ def test_new_options_leave_existing_recipes_hash_alone():
         "paths": ["x"], "depth_subfolder": "d", "depth_kind": "relative"}}]})
     assert other.content_hash() != plain.content_hash()
     assert parse_recipe(__import__("yaml").safe_load(other.to_yaml())).content_hash() == other.content_hash()
+
+
+@pytest.mark.parametrize("kind", ["relative", "disparity"])
+def test_brought_depth_keeps_its_zeros_through_lerobot_and_back(tmp_path, kind):
+    """The lerobot source passes no mask for non-metric depth: 0 must stay a value there too."""
+    from dataengine.cli import main
+
+    _folder(tmp_path, depth=(_ramp() * 65535).astype(np.uint16))
+    _build_one(tmp_path, depth_subfolder="depth", depth_kind=kind)
+    assert main(["export", str(tmp_path / "ds"), "--to", "lerobot", str(tmp_path / "lr")]) == 0
+    cam = make_source("lerobot", "lr", {"root": str(tmp_path / "lr")}).episode(0, 0).cameras[0]
+    assert cam.depth_kind == kind and np.allclose(cam.depth, _ramp(), atol=1e-4)
+    recipe = parse_recipe({"name": "lr", "seed": 0, "splits": {"train": 1.0}, "executor": {"workers": 0},
+                           "sources": [{"name": "lr", "type": "lerobot", "params": {"root": str(tmp_path / "lr")}}]})
+    build(recipe, tmp_path / "back", progress=False)
+    item = next(iter(open_dataset(tmp_path / "back")))
+    assert item["depth_kind"] == kind and item["depth_valid"].all()
+    assert np.abs(item["depth"][:, 0, :, 0].numpy()).max() < 1e-4
