@@ -4,7 +4,10 @@ builds it through exactly the pipeline `dataengine build` uses.
 
 Defaults (docs/real_videos.md): no resampling or resize; depth from the log where it has depth
 (sensor pass-through, skipped where there is none); normals from that metric depth; DIS optical
-flow; bad input stops the build with exit status 2 unless `--on-error skip`.
+flow; bad input stops the build with exit status 2 unless `--on-error skip`. At the end it prints,
+per modality, how many episodes got it and from where, and how to get what was skipped
+(annotators/report.py). Frame folders may bring their own depth and normals (`--depth-folder`,
+`--normals-folder`); `--layout tesseract` reads TesserAct's side-by-side RGB-DN videos.
 
 `--num-frames`, `--resize` and `--crop` are bounded while the command line is parsed (exit 2,
 before any input is looked at) by the recipe limits in dataengine/limits.py; the recipe it makes
