@@ -36,9 +36,10 @@ class Snapshot:
     bodies: dict                # uid -> (pos, orn, [joint positions])
 
 
-# The keyframe executor's timing: slower than the expert's free moves, as slow as its careful drags
-# (handles, tools), so that one law serves every segment; a pose already reached costs MIN_SECONDS.
-EXEC_SPEED, EXEC_ANG_SPEED = 0.15, 1.2      # m/s, rad/s
+# The keyframe executor's timing, one law for every segment: with the gripper open, the expert's free
+# moves; with it closed (carrying, dragging a handle, pouring), as slow as the expert's careful moves.
+EXEC_SPEED_OPEN, EXEC_ANG_SPEED_OPEN = 0.4, 2.0      # m/s, rad/s
+EXEC_SPEED_CLOSED, EXEC_ANG_SPEED_CLOSED = 0.15, 1.2
 
 
 class Runner:
@@ -114,10 +115,10 @@ class Runner:
         angle = (Rotation.from_quat(q0).inv() * Rotation.from_quat(orn)).magnitude()
         seconds = max(np.linalg.norm(pos - p0) / speed, angle / ang_speed, 0.15)
         n = int(np.ceil(seconds * sim.SIM_HZ))
-        slerp = Slerp([0, 1], Rotation.from_quat([q0, orn]))
-        for i in range(1, n + 1):
-            s = 0.5 - 0.5 * np.cos(np.pi * i / n)
-            self.step(p0 + s * (pos - p0), slerp(s).as_quat())
+        s = 0.5 - 0.5 * np.cos(np.pi * np.arange(1, n + 1) / n)
+        quats = Slerp([0, 1], Rotation.from_quat([q0, orn]))(s).as_quat()   # one call: scipy's is costly
+        for si, qi in zip(s, quats):
+            self.step(p0 + si * (pos - p0), qi)
         for _ in range(max_settle):
             if np.linalg.norm(r.ee_pose()[0] - pos) < settle:
                 break
@@ -142,7 +143,10 @@ class Runner:
         """Drive to a waypoint [x, y, z, rx, ry, rz, gripper] (world frame, axis-angle, 1 = closed):
         a straight move at the executor's speed, then the gripper change, as the expert's segments."""
         a = np.asarray(action, float)
-        self.move(a[:3], Rotation.from_rotvec(a[3:6]).as_quat(), speed=EXEC_SPEED, ang_speed=EXEC_ANG_SPEED)
+        fast = not self.robot.gripper_closed
+        self.move(a[:3], Rotation.from_rotvec(a[3:6]).as_quat(),
+                  speed=EXEC_SPEED_OPEN if fast else EXEC_SPEED_CLOSED,
+                  ang_speed=EXEC_ANG_SPEED_OPEN if fast else EXEC_ANG_SPEED_CLOSED)
         closed = bool(a[6] > 0.5)
         if closed != self.robot.gripper_closed:
             self.gripper(closed)

@@ -87,6 +87,14 @@ def _hand_set(task, t, cid):
             for i, w in enumerate(t.water):
                 _set_pos(cid, w, (t.pot_xy[0] + 0.02 * (i % 3 - 1), t.pot_xy[1], 0.02))
         return good, lambda: None
+    if task == "put_knife":
+        def lay(yaw, shift):
+            d = np.array([np.cos(yaw), np.sin(yaw)])
+            xy = t.board_xy + shift - t.blade_half[0] * d
+            p.resetBasePositionAndOrientation(t.knife, (*xy, 2 * t.board_half[2] + 0.0005),
+                                              p.getQuaternionFromEuler([0, 0, yaw]), physicsClientId=cid)
+        # along the board: on it; across it: the blade's tip and the handle's end hang over its sides
+        return lambda: lay(t.board_yaw + np.pi, 0.0), lambda: lay(t.board_yaw + np.pi / 2, 0.0)
     raise AssertionError(task)
 
 
