@@ -8,6 +8,7 @@ problems, 2 bad usage or bad input.
     world-model generate --image PNG --instruction TEXT --run RUN --out DIR    (diffusion/generate.py)
     world-model sample RUN DATA --out DIR [--keys K ...] [--seeds S ...]     (diffusion/sample_clips.py)
     world-model evaluate RUN DATA --table 2 --json OUT [--report DIR]        (eval/run.py)
+    world-model policy train DATA --model pointnet_id --out RUN | policy evaluate RUN ...   (policy/)
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ VERBS = {
     "generate": ("world_model.diffusion.generate", "an RGB-DN video from a first frame and an instruction"),
     "sample": ("world_model.diffusion.sample_clips", "predicted futures of dataset clips, as a dataset"),
     "evaluate": ("world_model.eval.run", "the paper's Table 2 on held-out clips, with baselines"),
+    "policy": ("world_model.policy.cli", "train and evaluate policies (4D/2D inverse dynamics, Image-BC)"),
 }
 
 
