@@ -3,7 +3,12 @@ clip, and the `tiny` preset trained for a fixed wall-clock budget against copyin
 (the strongest simple baseline) on the pixels that move, on training clips and held-out clips, in
 the same run.
 
-    python benchmarks/world_model.py [--data data/quickstart] [--minutes 10] [--clips 8] [--json out.json]
+    python benchmarks/world_model.py [--data data/quickstart] [--minutes 10] [--max-steps N] [--clips 8]
+                                     [--guidance 1 1] [--sample-steps 25] [--json out.json]
+
+Training stops at --minutes of wall-clock or --max-steps optimizer steps, whichever comes first
+(on a shared machine a step budget keeps runs comparable; both are printed). --guidance gives the
+text and image CFG scales used for the model's samples (7.5 1.5 as released; 1 1 turns it off).
 
 The data is a built dataset (default: the quickstart recipe, built here if missing) with train and
 val splits. Training uses the train split only; "held-out" is the val split.
@@ -59,7 +64,7 @@ def step_timing(preset: str, steps: int = 3) -> dict:
             "peak_rss_GB": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20, 2)}
 
 
-def evaluate(run: Path, data: str, split: str, clips: int, steps: int) -> dict:
+def evaluate(run: Path, data: str, split: str, clips: int, steps: int, guidance: Guidance) -> dict:
     from dataengine import open_dataset
 
     model, schedule, codec, text, cfg, _ = load_run(run)
@@ -71,7 +76,7 @@ def evaluate(run: Path, data: str, split: str, clips: int, steps: int) -> dict:
             break
         mask = E.moving_mask(item)
         t0 = time.perf_counter()
-        pred = E.predict(model, schedule, codec, text, item, seed=i, steps=steps, guidance=Guidance())
+        pred = E.predict(model, schedule, codec, text, item, seed=i, steps=steps, guidance=guidance)
         t_sample.append(time.perf_counter() - t0)
         rows.append({"key": item["key"], "model": E.score(pred, item, mask),
                      "copy_first_frame": E.score(E.copy_first_frame(item), item, mask)})
@@ -79,7 +84,18 @@ def evaluate(run: Path, data: str, split: str, clips: int, steps: int) -> dict:
     summary = {who: {m: round(mean(who, m), 4) for m in ("psnr", "abs_rel", "normal_deg")}
                for who in ("model", "copy_first_frame")}
     return {"split": split, "clips": len(rows), "sampling_s_per_clip": round(float(np.mean(t_sample)), 2),
-            "sampling_steps": steps, **summary, "per_clip": rows}
+            "sampling_steps": steps, "guidance": [guidance.text, guidance.image], **summary, "per_clip": rows}
+
+
+def to_json(timing: list[dict], trained: dict, results: list[dict]) -> dict:
+    """The layout of ../shared/notes/contracts.md ("presets", "quality" with `psnr`, `absrel`,
+    `normal_mean_deg` per method and split), plus the per-clip rows and the training record."""
+    names = {"psnr": "psnr", "abs_rel": "absrel", "normal_deg": "normal_mean_deg"}
+    quality = {("heldout" if r["split"] == "val" else r["split"]): {
+        who: {names[k]: v for k, v in r[who].items()} for who in ("model", "copy_first_frame")}
+        for r in results}
+    presets = {r["preset"]: {"step_seconds": r["step_s"], "peak_rss_gb": r["peak_rss_GB"], **r} for r in timing}
+    return {"presets": presets, "quality": quality, "training": trained, "evaluation": results}
 
 
 def ensure_data(path: Path) -> str:
@@ -97,6 +113,8 @@ def main() -> int:
     ap.add_argument("--data", type=Path, default=ROOT / "data" / "quickstart")
     ap.add_argument("--minutes", type=float, default=10.0, help="training wall-clock budget")
     ap.add_argument("--clips", type=int, default=8, help="clips evaluated per split")
+    ap.add_argument("--max-steps", type=int, default=10**9, help="training step budget")
+    ap.add_argument("--guidance", type=float, nargs=2, default=[7.5, 1.5], metavar=("TEXT", "IMAGE"))
     ap.add_argument("--sample-steps", type=int, default=25)
     ap.add_argument("--presets", nargs="+", default=["tiny", "small"])
     ap.add_argument("--json", type=Path)
@@ -111,14 +129,16 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         run = Path(tmp) / "tiny"
         t0 = time.perf_counter()
-        rows = train(data, run, TRAIN_PRESETS["tiny"], max_steps=10**9, progress=False,
+        rows = train(data, run, TRAIN_PRESETS["tiny"], max_steps=args.max_steps, progress=False,
                      max_seconds=args.minutes * 60)
         trained = {"steps": len(rows), "minutes": round((time.perf_counter() - t0) / 60, 2),
                    "first_loss": round(rows[0]["loss"], 4), "last_loss": round(float(np.mean(
                        [r["loss"] for r in rows[-20:]])), 4)}
-        results = [evaluate(run, data, split, args.clips, args.sample_steps) for split in ("train", "val")]
+        guidance = Guidance(*args.guidance)
+        results = [evaluate(run, data, split, args.clips, args.sample_steps, guidance) for split in ("train", "val")]
     print(f"\ntiny preset trained {trained['steps']} steps in {trained['minutes']} min "
-          f"(loss {trained['first_loss']} -> {trained['last_loss']}, mean of the last 20)\n")
+          f"(loss {trained['first_loss']} -> {trained['last_loss']}, mean of the last 20); samples: "
+          f"{args.sample_steps} DDIM steps, guidance text {args.guidance[0]} image {args.guidance[1]}\n")
     print("| split | clips | who | PSNR moving px (dB) | depth AbsRel moving px | normal mean angle (deg) "
           "| sampling s/clip |")
     print("|---|---|---|---|---|---|---|")
@@ -128,8 +148,7 @@ def main() -> int:
             print(f"| {r['split']} | {r['clips']} | {who} | {s['psnr']:.2f} | {s['abs_rel']:.4f} | "
                   f"{s['normal_deg']:.2f} | {r['sampling_s_per_clip'] if who == 'model' else '-'} |")
     if args.json:
-        args.json.write_text(json.dumps({"timing": timing, "training": trained, "evaluation": results},
-                                        indent=1))
+        args.json.write_text(json.dumps(to_json(timing, trained, results), indent=1))
     return 0
 
 
