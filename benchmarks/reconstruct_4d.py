@@ -2,7 +2,7 @@
 
     python benchmarks/reconstruct_4d.py [--json PATH] [--scene pybullet|procedural] [--size 128]
         [--frames 8] [--clips 6] [--preset rlbench] [--corruption flicker|noise|flicker_sharp]
-        [--no-timing]
+        [--no-timing] [--solver default|paper]
 
 Scenes: `pybullet` (default): 8 consecutive frames (10 fps) of PyBullet expert episodes, the front
 camera, one task per clip (pick_and_place, push_button, open_drawer, ...), exact flow from the links'
@@ -34,7 +34,9 @@ from dataengine.geometry import depth_to_normals  # noqa: E402
 from world_model.reconstruct import metrics as M  # noqa: E402
 from world_model.reconstruct.pointcloud import frame_points  # noqa: E402
 from world_model.reconstruct.synthetic import corrupt, procedural_clip, pybullet_clip  # noqa: E402
-from world_model.reconstruct.temporal import reconstruct_clip  # noqa: E402
+from world_model.reconstruct.temporal import SOLVER_PAPER, reconstruct_clip  # noqa: E402
+
+SOLVERS = {"default": {}, "paper": SOLVER_PAPER}   # --solver: reconstruct_clip's default, or the paper's
 
 VARIANTS = {"integration": dict(use_consistency=False, use_regularisation=False),
             "+consistency": dict(use_consistency=True, use_regularisation=False),
@@ -83,7 +85,7 @@ def make_clip(scene, seed, frames, height, width, subsample=False):
                          task=TASKS[seed % len(TASKS)], subsample=subsample)
 
 
-def ablation(size, frames, clips, preset, corruption="flicker", scene="pybullet") -> dict:
+def ablation(size, frames, clips, preset, corruption="flicker", scene="pybullet", solver="default") -> dict:
     rows = {k: [] for k in ["raw", *VARIANTS]}
     for seed in range(clips):
         clip = make_clip(scene, seed, frames, size, size)
@@ -91,16 +93,16 @@ def ablation(size, frames, clips, preset, corruption="flicker", scene="pybullet"
         rows["raw"].append(evaluate(clip, d))
         for name, kw in VARIANTS.items():
             res = reconstruct_clip(clip.rgb, d, n, clip.K, clip.T_world_cam, flow=clip.flow,
-                                   valid=clip.valid, preset=preset, make_points=False, **kw)
+                                   valid=clip.valid, preset=preset, make_points=False, **kw, **SOLVERS[solver])
             rows[name].append(evaluate(clip, res.depth))
     return {k: {m: float(np.nanmean([r[m] for r in v])) for m in v[0]} for k, v in rows.items()}
 
 
-def timing(size_hw, frames=3, scene="pybullet") -> dict:
+def timing(size_hw, frames=3, scene="pybullet", solver="default") -> dict:
     clip = make_clip(scene, 0, frames, *size_hw, subsample=True)
     d, n = corrupt(clip.depth, clip.normal, seed=0)
     res = reconstruct_clip(clip.rgb, d, n, clip.K, clip.T_world_cam, flow=clip.flow, valid=clip.valid,
-                           make_points=False)
+                           make_points=False, **SOLVERS[solver])
     return {"seconds_per_frame": float(np.mean(res.seconds_per_frame)),
             "first_frame_s": res.seconds_per_frame[0], "iterations": res.iterations}
 
@@ -115,16 +117,18 @@ def main(argv=None) -> int:
     ap.add_argument("--preset", default="rlbench")
     ap.add_argument("--corruption", default="flicker", choices=sorted(CORRUPTIONS))
     ap.add_argument("--no-timing", action="store_true")
+    ap.add_argument("--solver", default="default", choices=sorted(SOLVERS),
+                    help="reconstruct_clip's default settings, or the paper's (init from the given depth, tol 1e-4)")
     args = ap.parse_args(argv)
-    res = ablation(args.size, args.frames, args.clips, args.preset, args.corruption, args.scene)
+    res = ablation(args.size, args.frames, args.clips, args.preset, args.corruption, args.scene, args.solver)
     keys = list(next(iter(res.values())))
     print(f"{'variant':16s} " + " ".join(f"{k:>16s}" for k in keys))
     for name, r in res.items():
         print(f"{name:16s} " + " ".join(f"{r[k]:16.4f}" for k in keys))
     report = {"ablation": res, "scene": args.scene, "size": args.size, "frames": args.frames, "clips": args.clips,
-              "preset": args.preset, "corruption": args.corruption}
+              "preset": args.preset, "corruption": args.corruption, "solver": args.solver}
     if not args.no_timing:
-        report["timing"] = {f"{h}x{w}": timing((h, w), scene=args.scene)
+        report["timing"] = {f"{h}x{w}": timing((h, w), scene=args.scene, solver=args.solver)
                             for h, w in ((256, 256), (480, 640))}
         for k, v in report["timing"].items():
             print(f"time per frame at {k}: {v['seconds_per_frame']:.2f} s (IRLS its {v['iterations']})")

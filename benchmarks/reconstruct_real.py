@@ -15,10 +15,11 @@ generated-video corruption (scale flicker, blur, noise, 3 deg normal noise): Abs
 global scale relative depth leaves open, on all and on moving pixels, normal error against the truth.
 
 Variants (solver settings, all in this run): `paper` is the previous default (IRLS from the given
-depth, energy tolerance 1e-4, up to 100 iterations); `fast` is the current default of
+depth, energy tolerance 1e-4, inner CG 1e-4, up to 100 iterations); `fast` is the current default of
 reconstruct_clip / `world-model reconstruct` (see docs/reconstruction.md). Stages: DIS flow, the
 near/far fit and the solve (the rest) are timed apart. --full-clip adds one whole 49-frame clip at
-the first size with the current default. Timings are wall seconds on this machine (OMP_NUM_THREADS=1).
+the first size with the current default. Timings: wall seconds and, for the solve, CPU seconds
+(one thread: OMP_NUM_THREADS=1), which on a shared machine is what a free core would take.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ VARIANTS = {"paper": SOLVER_PAPER, "fast": {},
             # levers measured on the way to the default (docs/reconstruction.md):
             "tol1e-3": dict(SOLVER_PAPER, tol=1e-3), "warm": dict(SOLVER_PAPER, init="previous"),
             "warm_tol1e-3": dict(SOLVER_PAPER, init="previous", tol=1e-3),
-            "warm_tol1e-3_cg1e-3": dict(SOLVER_PAPER, init="previous", tol=1e-3, cg_rtol=1e-3),
+            "fast_warm": dict(init="previous"),
             "cap30": dict(SOLVER_PAPER, max_iter=30)}
 
 
@@ -80,19 +81,23 @@ def solve(rgb, depth, normal, K, kind, variant, valid=None, flow=None) -> tuple:
     t1 = time.perf_counter()
     if flow is None:
         backward_flows(rgb)             # timed apart; reconstruct_clip computes it again
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.process_time()
     res = reconstruct_clip(rgb, depth, normal, K, np.tile(np.eye(4), (len(depth), 1, 1)), flow=flow,
                            depth_kind=kind, near=rng.near, far=rng.far, valid=valid, make_points=False,
                            **VARIANTS[variant])
-    t3 = time.perf_counter()
+    t3, c3 = time.perf_counter(), time.process_time()
     flow_s = t2 - t1
-    stages = {"fit_s": t1 - t0, "flow_s": flow_s, "solve_s": max(t3 - t2 - flow_s, 0.0)}
+    # CPU seconds beside wall seconds: on the shared machine (load 10+ on 2 cores) wall time mostly
+    # measures the other jobs; the solve is one thread, so CPU time is what a free core would take.
+    stages = {"fit_s": t1 - t0, "flow_s": flow_s, "solve_s": max(t3 - t2 - flow_s, 0.0),
+              "solve_cpu_s": max(c3 - c2 - flow_s, 0.0)}
     return res, stages, rng
 
 
 def _row(res, stages, T) -> dict:
     return {"seconds_per_frame": (stages["flow_s"] + stages["solve_s"] + stages["fit_s"]) / T,
-            "solve_seconds_per_frame": stages["solve_s"] / T, "fit_s": stages["fit_s"],
+            "solve_seconds_per_frame": stages["solve_s"] / T, "solve_cpu_s_per_frame": stages["solve_cpu_s"] / T,
+            "fit_s": stages["fit_s"],
             "flow_s_per_frame": stages["flow_s"] / T,
             "irls_per_frame": float(np.mean(res.iterations)), "cg_per_frame": float(np.mean(res.cg_iterations))}
 
@@ -156,7 +161,8 @@ def bench_synthetic(size, frames, variants) -> list:
     return rows
 
 
-COLS = ["clip", "size", "variant", "seconds_per_frame", "solve_seconds_per_frame", "flow_s_per_frame", "fit_s",
+COLS = ["clip", "size", "variant", "seconds_per_frame", "solve_seconds_per_frame", "solve_cpu_s_per_frame",
+        "flow_s_per_frame", "fit_s",
         "irls_per_frame", "cg_per_frame", "normal_median_deg", "spearman", "abs_rel", "abs_rel_moving",
         "normal_median_deg_vs_truth"]
 
@@ -186,12 +192,13 @@ def build_from_videos(videos: Path, out: Path) -> Path:
 def full_clip(data, size) -> dict:
     """One whole clip (all 49 frames) at this size with the current default, wall time in all."""
     key, rgb, depth, normal, K, kind = next(real_clips(data, size, 10_000, 1))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res, stages, rng = solve(rgb, depth, normal, K, kind, "fast")
     wall = time.perf_counter() - t0 - stages["flow_s"]      # the flow was computed twice
-    row = {"clip": key, "size": f"{size[1]}x{size[0]}", "frames": len(depth), "wall_s": wall,
+    cpu = time.process_time() - c0 - stages["flow_s"]
+    row = {"clip": key, "size": f"{size[1]}x{size[0]}", "frames": len(depth), "wall_s": wall, "cpu_s": cpu,
            "irls_per_frame": float(np.mean(res.iterations)), "far_over_near": rng.far / rng.near}
-    print(f"whole clip {key} at {row['size']}: {len(depth)} frames in {wall:.1f} s "
+    print(f"whole clip {key} at {row['size']}: {len(depth)} frames in {wall:.1f} s wall, {cpu:.1f} s CPU "
           f"({wall / len(depth):.2f} s/frame, {row['irls_per_frame']:.1f} IRLS its/frame)", flush=True)
     return row
 
@@ -203,7 +210,7 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", nargs="+", default=["240x320", "480x640"], help="HxW")
     ap.add_argument("--frames", type=int, default=6)
     ap.add_argument("--clips", type=int, default=2)
-    ap.add_argument("--variants", nargs="+", default=["paper", "fast"], choices=list(VARIANTS))
+    ap.add_argument("--variants", nargs="+", default=["paper", "fast", "fast_warm"], choices=list(VARIANTS))
     ap.add_argument("--no-synthetic", action="store_true")
     ap.add_argument("--full-clip", action="store_true", help="also one whole clip at the first size")
     ap.add_argument("--json", type=Path)

@@ -83,9 +83,15 @@ def refine_frame(normal, mask, K, given, lam, target, weights: TemporalWeights, 
     return solve_bini(problem, k=weights.k, z0=z0, lam=lam[mask], target=target[mask], **solver)
 
 
-# The solver settings before issue 18's speed work (the paper's initialisation, BiNI's stopping rule):
-# reconstruct_clip(..., **SOLVER_PAPER) is the baseline of benchmarks/reconstruct_real.py.
-SOLVER_PAPER = dict(init="given", tol=1e-4)
+# The solver settings before issue 18's speed work (BiNI's stopping rule, inner CG to 1e-4):
+# reconstruct_clip(..., **SOLVER_PAPER) is the baseline of benchmarks/reconstruct_real.py. The default
+# since stops IRLS at a relative energy change of 1e-3 with inner CG to 1e-3: about half the IRLS and a
+# third of the CG iterations, errors equal to 3 digits on clips with truth (docs/reconstruction.md; the
+# data terms keep these inexact solves from the local-minimum hopping that made solve_bini keep 1e-4
+# for DiLiGenT, which has none). init="previous" (warm start) saves more iterations but costs
+# accuracy (the previous frame's errors and discontinuities carry over), so it is not the default.
+SOLVER_PAPER = dict(init="given", tol=1e-4, cg_rtol=1e-4)
+DEFAULT_SOLVER = dict(tol=1e-3, cg_rtol=1e-3)
 
 
 def one_blas_thread():
@@ -113,8 +119,10 @@ def reconstruct_clip(rgb, depth, normal, K, T_world_cam, flow=None, flow_backwar
     given depth; pixels without a previous-frame counterpart get no consistency term.
     preset: "rt1", "bridge", "rlbench" or weights. on_frame(i, seconds, iterations) is called after
     each frame (progress). init: IRLS starts from the "given" depth (the paper) or, where the
-    consistency target exists, from the "previous" refined frame warped along the flow.
+    consistency target exists, from the "previous" refined frame warped along the flow; solver:
+    solve_bini's options (tol and cg_rtol default to DEFAULT_SOLVER here; SOLVER_PAPER is the paper's).
     """
+    solver = {**DEFAULT_SOLVER, **solver}
     if init not in ("given", "previous"):
         raise ValueError(f"init must be 'given' or 'previous', got {init!r}")
     _check_clip(rgb, depth, normal, K, T_world_cam)
