@@ -124,17 +124,19 @@ def one(job) -> dict:
 
 
 # -- all ---------------------------------------------------------------------------------------
-def run_all(tasks, seeds: int, jobs: int, max_frames: int, baseline_seeds: int) -> list[dict]:
-    work = [(t, SEED0 + s, max_frames, s < baseline_seeds) for t in tasks for s in range(seeds)]
+def run_all(tasks, seeds: int, jobs: int, max_frames: int, baseline_seeds: int, on_progress) -> list[dict]:
+    """Seed-major order (every task's seed 0, then seed 1, ...): a stopped run has all tasks at fewer seeds."""
+    work = [(t, SEED0 + s, max_frames, s < baseline_seeds) for s in range(seeds) for t in tasks]
     rows, t0 = [], time.time()
     ctx = mp.get_context("forkserver")
     with ctx.Pool(jobs) if jobs > 1 else _Serial() as pool:
-        for i, row in enumerate(pool.imap_unordered(one, work, chunksize=2), 1):
+        for i, row in enumerate(pool.imap(one, work, chunksize=1), 1):
             rows.append(row)
-            if i % 10 == 0 or i == len(work):
+            if i % len(tasks) == 0 or i == len(work):
                 rate = i / (time.time() - t0)
                 print(f"  {i}/{len(work)} episodes, {rate:.2f}/s, ETA {(len(work) - i) / rate:.0f} s",
                       file=sys.stderr, flush=True)
+                on_progress(rows, i == len(work))
     return rows
 
 
@@ -145,7 +147,7 @@ class _Serial:
     def __exit__(self, *exc):
         return False
 
-    def imap_unordered(self, fn, work, chunksize=1):
+    def imap(self, fn, work, chunksize=1):
         return map(fn, work)
 
 
@@ -187,20 +189,27 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     baseline_seeds = args.seeds if args.baseline_seeds is None else min(args.baseline_seeds, args.seeds)
     t0 = time.time()
-    rows = run_all(args.tasks, args.seeds, args.jobs, args.max_frames, baseline_seeds)
-    report = {"tasks": summarise(rows, args.tasks, "ours", "keyframes"),
-              "seeds": [SEED0, SEED0 + args.seeds - 1], "max_frames": args.max_frames,
-              "expert_failures": sorted((r["task"], r["seed"]) for r in rows if not r["expert"]),
-              "wall_seconds": round(time.time() - t0, 1)}
-    if baseline_seeds:
-        report["baseline"] = {"name": "rlbench_discovery", "seeds": [SEED0, SEED0 + baseline_seeds - 1],
-                              "tasks": summarise(rows, args.tasks, "base", "base_keyframes")}
-    print_table(report)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        tmp = args.json.with_name(args.json.name + ".part")
-        tmp.write_text(json.dumps(report, indent=2))
-        tmp.replace(args.json)
+
+    def report_of(rows, done: bool) -> dict:
+        report = {"tasks": summarise(rows, args.tasks, "ours", "keyframes"),
+                  "seeds": [SEED0, SEED0 + args.seeds - 1], "max_frames": args.max_frames,
+                  "expert_failures": sorted((r["task"], r["seed"]) for r in rows if not r["expert"]),
+                  "wall_seconds": round(time.time() - t0, 1), "complete": done}
+        if baseline_seeds:
+            report["baseline"] = {"name": "rlbench_discovery", "seeds": [SEED0, SEED0 + baseline_seeds - 1],
+                                  "tasks": summarise(rows, args.tasks, "base", "base_keyframes")}
+        return report
+
+    def write(rows, done: bool) -> None:
+        """The JSON after every round of seeds (complete: false until the last), atomically."""
+        if args.json:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            tmp = args.json.with_name(args.json.name + ".part")
+            tmp.write_text(json.dumps(report_of(rows, done), indent=2))
+            tmp.replace(args.json)
+
+    rows = run_all(args.tasks, args.seeds, args.jobs, args.max_frames, baseline_seeds, write)
+    print_table(report_of(rows, True))
     return 0
 
 
