@@ -122,8 +122,10 @@ def main() -> int:
     k10 = extrapolate(result, args.samples_per_clip)
     print(f"\ntraining minutes (None: reused): {minutes}; steps {args.steps}, Point-E {args.pointe_steps}")
     print(f"4D Point-E: {result['baselines']['pointe_4d']['parameters']:,} parameters")
+    per32 = 32 / max(result["clips"], 1)
     print(f"evaluation of {result['clips']} clips, K = {args.samples_per_clip}, {args.sample_steps} sampling steps, "
-          f"refine {args.refine}: {result['seconds'] / 60:.2f} min (K = 10: ~{k10 / 60:.1f} min)\n")
+          f"refine {args.refine}: {result['seconds'] / 60:.2f} min (K = 10: ~{k10 / 60:.1f} min); per 32 clips "
+          f"~{result['seconds'] * per32 / 60:.1f} min (K = 10: ~{k10 * per32 / 60:.1f} min)\n")
     print(result["table"])
     if args.json:
         out = {"training_minutes": minutes, "steps": args.steps, "pointe_steps": args.pointe_steps,

@@ -64,18 +64,21 @@ class FrameNet(nn.Module):
 
 
 def ssi_l1(pred: torch.Tensor, depth: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    """Scale-and-shift-invariant L1 per frame (MiDaS) against depth normalised to [0, 1] per frame."""
-    losses = []
-    for p, d, m in zip(pred, depth, valid):
-        if m.sum() < 2:
-            continue
-        d = d[m]
-        target = (d - d.min()) / (d.max() - d.min()).clamp_min(1e-6)
-        x = p[m]
-        A = torch.stack([x, torch.ones_like(x)], 1)
-        st = torch.linalg.lstsq(A, target[:, None]).solution            # differentiable closed form
-        losses.append((A @ st)[:, 0].sub(target).abs().mean())
-    return torch.stack(losses).mean() if losses else pred.sum() * 0
+    """Scale-and-shift-invariant L1 per frame (MiDaS) against depth normalised to [0, 1] per frame:
+    the least-squares (s, t) of each frame in closed form (differentiable), batched over frames."""
+    m = valid.flatten(1).float()
+    d, x = depth.flatten(1), pred.flatten(1)
+    big = torch.finfo(d.dtype).max
+    lo = torch.where(m > 0, d, big).amin(1, keepdim=True)
+    hi = torch.where(m > 0, d, -big).amax(1, keepdim=True)
+    y = (d - lo) / (hi - lo).clamp_min(1e-6)
+    n, sx, sy = m.sum(1), (m * x).sum(1), (m * y).sum(1)
+    sxx, sxy = (m * x * x).sum(1), (m * x * y).sum(1)
+    det = (n * sxx - sx * sx).clamp_min(1e-9)
+    s, t = (n * sxy - sx * sy) / det, (sxx * sy - sx * sxy) / det
+    err = ((s[:, None] * x + t[:, None] - y).abs() * m).sum(1)
+    keep = n >= 2
+    return (err[keep] / n[keep]).mean() if keep.any() else pred.sum() * 0
 
 
 def normal_loss(pred: torch.Tensor, normal: torch.Tensor) -> torch.Tensor:
