@@ -52,7 +52,7 @@ def _success_one(job) -> tuple[str, int, bool, float]:
     name, seed = job
     src = _success_source()
     t0 = time.process_time()
-    ok = bool(src._simulate(sim.client(), name, seed)["success"])
+    ok = bool(src._simulate(sim.client(), name, seed).success)
     return name, seed, ok, time.process_time() - t0
 
 
@@ -108,16 +108,13 @@ def bare(src: PyBulletSource, jobs) -> dict:
         for attempt in range(p.max_attempts):
             seed = u.seed if attempt == 0 else derive_seed(u.seed, "attempt", attempt)
             world = src._simulate(cid, name, seed)
-            if world["success"]:
+            if world.success:
                 break
-        snaps = world["run"].snapshots
-        pick = np.unique(np.linspace(0, len(snaps) - 1, min(p.max_frames, len(snaps))).round()
-                         .astype(int))
-        light = (world["look"].light_direction, world["look"].light_colour)
-        for k in pick:
-            f = snaps[k]
+        picked, _, _ = src.recorded_frames(world)     # the frames the source keeps (keyframes included)
+        light = (world.look.light_direction, world.look.light_colour)
+        for f in picked:
             restore(cid, f.bodies)
-            for spec in world["cameras"]:
+            for spec in world.cameras:
                 T = spec.T_static if spec.T_static is not None else cameras.wrist_pose(*f.hand)
                 cameras.capture(cid, T, spec.proj, p.width, p.height, light, p.shadows)
                 renders += 1
