@@ -12,7 +12,6 @@
     training.py      the training loop;  run_folder.py  run folders, checkpoints, load_policy
     train.py         `world-model policy train`
     oracle.py        the expert's recorded keyframes for an evaluation seed (oracle futures)
-    executor.py      one keyframe action through the Gymnasium env's step
     rollout.py       one closed-loop episode;  evaluate.py  all tasks x episodes x policies
     table4.py        Wilson intervals, the paper's Table 4 layout and numbers
     recordings.py    rollouts as mp4 or rerun recordings

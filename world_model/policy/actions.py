@@ -55,4 +55,4 @@ def action_loss(out: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, 
     pos = F.mse_loss(out[:, :3], target[:, :3])
     rot = F.mse_loss(out[:, 3:9], target[:, 3:9])
     grip = F.binary_cross_entropy_with_logits(out[:, 9], target[:, 9])
-    return pos + rot + grip, {"position": float(pos), "rotation": float(rot), "gripper": float(grip)}
+    return pos + rot + grip, {"position": pos.item(), "rotation": rot.item(), "gripper": grip.item()}

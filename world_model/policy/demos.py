@@ -2,11 +2,12 @@
 and the action stored at each keyframe, read through `open_dataset` (`keyframes_only=True`, plus
 the first frame with `clip_len=1`). One sample per camera: cameras are joined by episode id.
 
-A training pair i is (state before keyframe i, state at keyframe i, instruction, action at keyframe
-i): the states are frame 0 and the keyframes in order, the action is the dataset's 7-DoF command at
-keyframe i (the target end-effector pose and gripper that brings the scene to that keyframe:
-replaying these actions one after another is the "keyframe replay" the policies are measured
-against).
+A training pair i is (state at keyframe i, state at keyframe i+1, instruction, action at keyframe
+i). The dataset's action at a frame is the waypoint the expert's segment in force ends at, so the
+action at keyframe i is keyframe i+1's commanded pose and gripper (docs/envs.md): executing the
+pairs' actions one after another in the environment (`control="keyframe"`) is the keyframe replay
+the policies are measured against. Frame 0 is a keyframe in current shards; where it is not, it is
+prepended as the first state (its action is likewise the next keyframe's pose).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ class Demo:
     instruction: str
     attempt_seed: int | None
     states: list[State]                 # frame 0, then every keyframe
-    actions: np.ndarray                 # [len(states) - 1, 7] the action at each keyframe
+    actions: np.ndarray                 # [len(states) - 1, 7] the action at each state but the last
     frames: list[int] = field(default_factory=list)   # the clip frame of each state
 
 
@@ -64,8 +65,11 @@ def _demo(eid: str, keyed: dict, first: dict) -> Demo:
     states = [_state(first, 0)] if frames[0] != 0 else []
     states += [_state(keyed, i) for i in range(len(frames))]
     actions = ref["action"].numpy().astype(np.float32)
-    if frames[0] == 0:             # the first frame is itself a keyframe: nothing leads to it
-        actions = actions[1:]
+    if frames[0] != 0:
+        actions = np.concatenate([first[ref["camera"]]["action"].numpy()[:1], actions])
+    actions = actions[:-1]         # the last keyframe's action leads nowhere
+    if len(actions) == 0:
+        raise InputError(f"{ref['key']}: one keyframe only (a policy needs at least two states)")
     extra = meta.get("extra", {})
     return Demo(eid, str(extra.get("task", "")), str(ref["instruction"]), extra.get("attempt_seed"),
                 states, actions, ([0] if frames[0] != 0 else []) + frames)

@@ -61,7 +61,7 @@ def evaluate(policies: list[LoadedPolicy], cfg: EvalConfig) -> Results:
     total, done, start = len(cfg.tasks) * cfg.episodes, 0, time.perf_counter()
     for task in cfg.tasks:
         env = gym.make(f"dataengine/{task}-v0", cameras=tuple(view["cameras"]), height=view["height"],
-                       width=view["width"], max_steps=100_000)
+                       width=view["width"], control="keyframe", max_steps=1000)
         wins: dict[str, list[bool]] = {name: [] for name in res.rows}
         res.seeds[task] = []
         for e, oracle in enumerate(_oracles(task, cfg, view, used)):
@@ -110,7 +110,7 @@ def _oracles(task: str, cfg: EvalConfig, view: dict, used: set[int]):
 def _save(cfg: EvalConfig, name: str, task: str, e: int, r, view: dict) -> None:
     stem = f"{name.split(' ')[0]}_{task}_{e:03d}"
     if cfg.videos is not None:
-        save_video(cfg.videos / f"{stem}.mp4", r.frames, fps=10.0)
+        save_video(cfg.videos / f"{stem}.mp4", r.frames, fps=2.0)      # one frame per keyframe
     if cfg.rrd is not None:
         save_rrd(cfg.rrd / f"{stem}.rrd", r.frames, f"{name} {task} episode {e}", r.success)
 

@@ -42,6 +42,9 @@ def _tasks(args, policies) -> list[str]:
 def run(args) -> int:
     if args.episodes < 1:
         raise InputError(f"--episodes must be at least 1, got {args.episodes}")
+    import torch
+
+    torch.set_num_threads(1)          # small models: thread waits on a busy machine cost more than they give
     embed = InstructionEmbedder()
     policies = [load_policy(r, embed) for r in args.runs]
     tasks = _tasks(args, policies)

@@ -24,7 +24,7 @@ class OracleEpisode:
     attempt_seed: int              # the scene the expert solved (reset the environment with it)
     instruction: str
     states: list[State]            # frame 0, then every keyframe
-    actions: np.ndarray            # [len(states) - 1, 7] the expert's action at each keyframe
+    actions: np.ndarray            # [len(states) - 1, 7] the expert's action at each keyframe but the last
 
 
 def record_expert(task: str, seed: int, cameras: list[str], height: int, width: int) -> OracleEpisode:
@@ -41,4 +41,4 @@ def record_expert(task: str, seed: int, cameras: list[str], height: int, width: 
     states = [State({c: View(clips[c].rgb[t], clips[c].depth[t], clips[c].K, clips[c].T_world_cam[t])
                      for c in cameras}) for t in frames]
     return OracleEpisode(task, int(seed), int(ep.extra["attempt_seed"]), ep.instruction, states,
-                         np.asarray(ep.action[frames[1:]], np.float32))
+                         np.asarray(ep.action[frames[:-1]], np.float32))

@@ -33,7 +33,7 @@ class PointNetEncoder(nn.Module):
         super().__init__()
         layers, d = [], in_dim
         for i, w in enumerate(widths):
-            layers.append(nn.Conv1d(d, w, 1))
+            layers.append(nn.Linear(d, w))         # per point (a matmul: far faster than Conv1d(k=1) on CPU)
             if i < len(widths) - 1:
                 layers.append(nn.ReLU())
             d = w
@@ -41,8 +41,8 @@ class PointNetEncoder(nn.Module):
         self.out_dim = 2 * d
 
     def forward(self, points: torch.Tensor) -> torch.Tensor:
-        f = self.net(points.transpose(1, 2))
-        return torch.cat([f.max(dim=2).values, f.mean(dim=2)], dim=1)
+        f = self.net(points)
+        return torch.cat([f.max(dim=1).values, f.mean(dim=1)], dim=1)
 
 
 class PointCloudID(nn.Module):

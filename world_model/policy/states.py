@@ -19,6 +19,7 @@ import numpy as np
 from dataengine import geometry
 
 # world-frame box kept (metres): the table top (z = 0) with a margin, up to above the robot's reach
+TABLE_TOP_Z = 0.0
 KEEP_LOW = np.array([-0.65, -0.8, -0.01])
 KEEP_HIGH = np.array([0.65, 0.8, 1.2])
 # coordinates are fed to the networks centred and scaled to about [-1, 1]
@@ -70,15 +71,27 @@ def state_from_observation(obs: dict, cameras: list[str]) -> State:
                           obs["cameras"][c]["T_world_cam"]) for c in cameras})
 
 
-def sample_cloud(cloud: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    """[n, 6] points drawn from a cloud (with repeats only when it has fewer than n); coordinates
-    centred and scaled for the network. An empty cloud gives zeros (nothing of the scene in view)."""
+def sample_cloud(cloud: np.ndarray, n: int, rng: np.random.Generator, above: float = 0.5) -> np.ndarray:
+    """[n, 6] points drawn from a cloud, coordinates centred and scaled for the network.
+
+    Stratified: a fraction `above` of the points from above the table top (objects and the robot),
+    the rest from the table itself. Drawn uniformly, about 90 % of the points land on the table top,
+    leaving a 1-2k point CPU model a few dozen points on the gripper and the objects, which are what
+    changes between two keyframes. Repeats only where a part has fewer points than asked; an empty
+    cloud gives zeros (nothing of the scene in view)."""
     if len(cloud) == 0:
         return np.zeros((n, 6), np.float32)
-    idx = rng.choice(len(cloud), n, replace=len(cloud) < n)
+    high = np.flatnonzero(cloud[:, 2] > TABLE_TOP_Z + 0.01)
+    low = np.flatnonzero(cloud[:, 2] <= TABLE_TOP_Z + 0.01)
+    n_high = n if len(low) == 0 else 0 if len(high) == 0 else int(round(n * above))
+    idx = np.concatenate([_draw(high, n_high, rng), _draw(low, n - n_high, rng)])
     out = cloud[idx].copy()
     out[:, :3] = (out[:, :3] - CLOUD_CENTRE) / CLOUD_SCALE
     return out
+
+
+def _draw(pool: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
+    return pool[rng.choice(len(pool), k, replace=len(pool) < k)] if k else pool[:0]
 
 
 def relative_noise(x: np.ndarray, rel: float, rng: np.random.Generator) -> np.ndarray:

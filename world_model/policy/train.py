@@ -34,6 +34,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--max-demos", type=int, default=None, help="use at most this many episodes")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch CPU threads (1: these small models lose far more to thread waits on a busy "
+                        "machine than they gain)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run folder's checkpoints")
     p.add_argument("--quiet", action="store_true")
 
@@ -66,6 +69,9 @@ def run(args) -> int:
         demos = load_demos(str(args.data), list(args.cameras), args.max_demos)
     except (ValueError, OSError) as exc:
         raise InputError(f"{args.data}: cannot read demonstrations: {exc}") from None
+    import torch
+
+    torch.set_num_threads(max(1, args.threads))
     seed_everything(args.seed)
     model = make_policy(cfg)
     pairs = pairs_of(demos)

@@ -61,9 +61,9 @@ def train_model(model: PolicyModel, pairs: list[Pair], codec: ActionCodec, embed
         opt.step()
         sched.step()
         if step % cfg.log_every == 0 or step == 1 or step == cfg.steps:
-            history.append({"step": step, "loss": float(loss), **parts})
+            history.append({"step": step, "loss": loss.item(), **parts})
             if progress:
-                _report(step, cfg.steps, float(loss), time.perf_counter() - start)
+                _report(step, cfg.steps, loss.item(), time.perf_counter() - start)
     if progress:
         print(file=sys.stderr)
     model.eval()

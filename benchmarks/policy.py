@@ -1,0 +1,113 @@
+"""Policies on the PyBullet tasks, closed loop, in the paper's Table 4 layout (issue 17).
+
+    python benchmarks/policy.py [--tasks ...] [--demos 10] [--episodes 10] [--steps 1500] [--json PATH]
+
+Builds `--demos` expert demonstrations per task with the PyBullet source (front + overhead
+cameras, 64x64, every frame kept so keyframes are the expert's own), trains the three policies
+(`world-model policy train`: pointnet_id, image_id, image_bc) on all tasks together, and evaluates
+them closed loop (`world-model policy evaluate`) on `--episodes` unseen seeds per task, beside
+the replay of the expert's own keyframe actions in the same scenes (the executor's ceiling).
+The inverse dynamics models get oracle future keyframes (the expert's, not world-model
+predictions). Prints the table next to the paper's Table 4 and writes
+`{"policies": {name: {"tasks": {task: {"success_rate": .., "episodes": ..}}}}, "paper": ..., "config": ...}`.
+
+Sizing (2 cores, the full 9 tasks): building ~0.4 s per demo, training ~0.1-0.2 s per step per
+model, evaluation ~4 rollouts (replay + 3 policies) of 5-15 s per episode.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from dataengine.build import build  # noqa: E402
+from dataengine.recipe import parse_recipe  # noqa: E402
+from dataengine.shards import atomic_write_bytes  # noqa: E402
+from dataengine.sources.pybullet.tasks import TASKS  # noqa: E402
+from world_model.cli import main as world_model  # noqa: E402
+from world_model.policy.table4 import PAPER_TABLE4, PAPER_TASKS, format_table  # noqa: E402
+
+MODELS = ("pointnet_id", "image_id", "image_bc")
+PAPER_ROW = {"pointnet_id (oracle keyframes)": "4DWM (Ours)", "image_id (oracle keyframes)": "UniPi*",
+             "image_bc": "Image-BC"}
+
+
+def demo_recipe(tasks: list[str], demos: int, size: int, seed: int) -> dict:
+    return {"name": "policy_demos", "seed": seed, "splits": {"train": 1.0},
+            "sources": [{"name": "panda", "type": "pybullet", "episodes": demos * len(tasks),
+                         "params": {"tasks": tasks, "cameras": ["front", "overhead"], "height": size,
+                                    "width": size, "max_frames": 1000, "normals": "none"}}],
+            "shards": {"max_samples": 64, "episodes_per_task": max(1, demos // 2)},
+            "executor": {"type": "local", "workers": 2}, "on_error": "stop"}
+
+
+def main(argv=None) -> int:
+    default_tasks = [t for t in PAPER_TASKS if t in TASKS]
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--tasks", nargs="+", default=default_tasks)
+    ap.add_argument("--demos", type=int, default=10, help="expert demonstrations per task")
+    ap.add_argument("--episodes", type=int, default=10, help="evaluation episodes per task")
+    ap.add_argument("--steps", type=int, default=1500, help="training steps per model")
+    ap.add_argument("--preset", default="cpu")
+    ap.add_argument("--size", type=int, default=64, help="image height and width")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--work", type=Path, default=None, help="keep demos and runs here (default: a temp folder)")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    missing = [t for t in PAPER_TASKS if t not in TASKS]
+    if missing:
+        print(f"note: no PyBullet analogue of {missing} yet; those columns stay empty")
+    with tempfile.TemporaryDirectory(prefix="policy_bench_") as tmp:
+        work = args.work or Path(tmp)
+        return run(args, work)
+
+
+def run(args, work: Path) -> int:
+    times = {}
+    t0 = time.perf_counter()
+    data = work / "demos"
+    build(parse_recipe(demo_recipe(args.tasks, args.demos, args.size, args.seed), "policy benchmark"),
+          data, overwrite=True, progress=True)
+    times["build_s"] = time.perf_counter() - t0
+    runs = []
+    for model in MODELS:
+        t0 = time.perf_counter()
+        out = work / f"run_{model}"
+        rc = world_model(["policy", "train", str(data), "--model", model, "--out", str(out), "--preset",
+                          args.preset, "--max-steps", str(args.steps), "--seed", str(args.seed), "--overwrite"])
+        if rc:
+            return rc
+        times[f"train_{model}_s"] = time.perf_counter() - t0
+        runs.append(str(out))
+    t0 = time.perf_counter()
+    ev = work / "evaluate.json"
+    rc = world_model(["policy", "evaluate", *runs, "--tasks", *args.tasks, "--episodes", str(args.episodes),
+                      "--seed", str(args.seed), "--json", str(ev), "--videos", str(work / "videos")])
+    if rc:
+        return rc
+    times["evaluate_s"] = time.perf_counter() - t0
+    doc = json.loads(ev.read_text())
+    print("\nMeasured here (success %, 95 % Wilson interval) and the paper's Table 4 (RLBench, 100 episodes):")
+    paper_rows = {f"paper: {name}": {"tasks": {t: {"success_rate": v / 100, "ci95": [v / 100, v / 100]}
+                                              for t, v in row.items() if t in args.tasks}}
+                  for name, row in PAPER_TABLE4.items()}
+    print(format_table({**doc["policies"], **paper_rows}, args.tasks))
+    print(f"timings: {', '.join(f'{k} {v:.0f}' for k, v in times.items())}")
+    if args.json is not None:
+        out = {"policies": doc["policies"], "paper": PAPER_TABLE4, "paper_rows": PAPER_ROW,
+               "future_keyframes": doc["future_keyframes"], "eval_seeds": doc["eval_seeds"], "seconds": times,
+               "config": {k: v for k, v in vars(args).items() if k not in ("json", "work")}}
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(args.json, json.dumps(out, indent=1, default=str).encode())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

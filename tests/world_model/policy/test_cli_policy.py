@@ -1,0 +1,46 @@
+"""`world-model policy train` + `evaluate` end to end on one task x 2 episodes in the real
+environment, and bad input exiting 2 with the file named."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from world_model.cli import main
+
+
+def test_train_then_evaluate(pick_demos, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["policy", "train", str(pick_demos), "--model", "pointnet_id", "--preset", "tiny", "--out",
+                 str(run), "--max-steps", "3", "--cameras", "front", "--points", "64", "--quiet"]) == 0
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["policy"]["model"] == "pointnet_id" and cfg["train_seeds"] and cfg["height"] == 32
+    assert (run / "checkpoints" / "step-000003" / "model.safetensors").is_file()
+    out = tmp_path / "eval.json"
+    assert main(["policy", "evaluate", str(run), "--tasks", "pick_and_place", "--episodes", "2", "--json",
+                 str(out), "--videos", str(tmp_path / "videos"), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "| keyframe_replay |" in printed and "oracle" in printed
+    doc = json.loads(out.read_text())
+    rows = doc["policies"]
+    assert set(rows) == {"keyframe_replay", "pointnet_id (oracle keyframes)"}
+    entry = rows["keyframe_replay"]["tasks"]["pick_and_place"]
+    assert entry["episodes"] == 2 and 0 <= entry["ci95"][0] <= entry["success_rate"] <= entry["ci95"][1]
+    assert not set(doc["eval_seeds"]["pick_and_place"]) & set(cfg["train_seeds"])      # unseen scenes
+    assert len(list((tmp_path / "videos").glob("*.mp4"))) == 4
+
+
+def test_bad_input_exits_2(pick_demos, tmp_path, capsys):
+    assert main(["policy", "train", str(tmp_path / "nope"), "--model", "image_bc", "--out", str(tmp_path / "r")]) == 2
+    assert "nope" in capsys.readouterr().err and not (tmp_path / "r").exists()
+    assert main(["policy", "train", str(pick_demos), "--model", "image_bc", "--out", str(tmp_path / "r"),
+                 "--cameras", "wrist"]) == 2
+    assert "wrist" in capsys.readouterr().err
+    assert main(["policy", "train", str(pick_demos), "--model", "image_bc", "--preset", "huge",
+                 "--out", str(tmp_path / "r")]) == 2
+    assert main(["policy", "evaluate", str(tmp_path), "--episodes", "1"]) == 2
+    assert "not a policy run folder" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["policy", "train", str(pick_demos), "--model", "resnet", "--out", str(tmp_path / "r")])
+    assert exc.value.code == 2

@@ -1,0 +1,68 @@
+"""Training on real demonstrations: a policy overfits one task's two demos, and the same seed gives
+the same weights and actions."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from world_model.policy.actions import ActionCodec
+from world_model.policy.demos import load_demos
+from world_model.policy.protocol import make_policy
+from world_model.policy.text import InstructionEmbedder
+from world_model.policy.training import TrainConfig, pairs_of, train_model
+
+EMBED = InstructionEmbedder()
+
+
+def _train(demos, model: str, steps: int, seed: int = 0, noise: float = 0.0):
+    pairs = pairs_of(demos)
+    codec = ActionCodec.fit(np.stack([p.action for p in pairs]))
+    torch.manual_seed(seed)
+    m = make_policy({"model": model, "preset": "tiny", "noise": noise, "points": 128})
+    hist = train_model(m, pairs, codec, EMBED, TrainConfig(steps=steps, batch_size=16, lr=3e-3, seed=seed),
+                       progress=False)
+    return m, codec, pairs, hist
+
+
+def _predict(m, codec, pairs):
+    with torch.no_grad():
+        inputs = m.inputs([p.now for p in pairs], [p.future for p in pairs], np.random.default_rng(0), False)
+        return codec.decode(m(inputs, EMBED([p.instruction for p in pairs])))
+
+
+def test_demos_have_first_frame_keyframes_and_actions(pick_demos):
+    demos = load_demos(pick_demos, ["front"])
+    assert len(demos) == 2 and all(d.task == "pick_and_place" for d in demos)
+    for d in demos:
+        assert d.frames[0] == 0 and len(d.states) == len(d.actions) + 1 and d.actions.shape[1] == 7
+        cloud = d.states[0].cloud()
+        assert cloud.shape[1] == 6 and len(cloud) > 100 and cloud[:, 2].min() >= -0.011   # floor removed
+
+
+def test_a_policy_overfits_one_tasks_demos(pick_demos):
+    """The 2D inverse dynamics model (the fastest to train here) learns two demos' actions; the
+    point-cloud model's fit is measured in docs/policy.md (slower: sampled points change each step)."""
+    demos = load_demos(pick_demos, ["front"])
+    m, codec, pairs, hist = _train(demos, "image_id", steps=300)
+    assert hist[-1]["loss"] < 0.1 * hist[0]["loss"]
+    pred, act = _predict(m, codec, pairs), np.stack([p.action for p in pairs])
+    assert np.median(np.linalg.norm(pred[:, :3] - act[:, :3], axis=1)) < 0.02      # metres
+    assert (pred[:, 6] == act[:, 6]).mean() >= 0.9
+
+
+def test_pointnet_id_learns(pick_demos):
+    demos = load_demos(pick_demos, ["front"])
+    _, _, _, hist = _train(demos, "pointnet_id", steps=60)
+    assert hist[-1]["loss"] < 0.7 * hist[0]["loss"]
+
+
+def test_same_seed_same_weights_and_actions(pick_demos):
+    demos = load_demos(pick_demos, ["front"])
+    a = _train(demos, "image_id", steps=4, seed=5, noise=0.2)
+    b = _train(demos, "image_id", steps=4, seed=5, noise=0.2)
+    c = _train(demos, "image_id", steps=4, seed=6, noise=0.2)
+    sa, sb, sc = a[0].state_dict(), b[0].state_dict(), c[0].state_dict()
+    assert all(torch.equal(sa[k], sb[k]) for k in sa)
+    assert not all(torch.equal(sa[k], sc[k]) for k in sa)
+    assert np.array_equal(_predict(*a[:3]), _predict(*b[:3]))
