@@ -1,9 +1,10 @@
 """Put a knife on a chopping board (the analogue of RLBench's put_knife_on_chopping_board).
 
 The knife lies on the table at a random place and heading; the board is a random place and heading
-too, and is only a little longer than the knife, so the knife has to be turned to lie along the
-board: the expert grasps the handle from above (fingers across it), turns the hand by the heading
-difference (the knife may end up either way round) and lays the knife down on the board.
+too, and narrower than the knife is long, so the knife has to be turned to lie along the board
+(docs/pybullet.md gives the sizes): the expert grasps the handle from above (fingers across it),
+turns the hand by the heading difference (the knife may end up either way round) and lays the knife
+down on the board.
 """
 
 from __future__ import annotations
@@ -26,8 +27,8 @@ class PutKnife(Task):
     instructions = ("put the knife on the chopping board", "place the knife onto the cutting board",
                     "lay the knife on the board", "move the knife onto the chopping board")
     # where the knife's middle and the board's centre may be (footprints never overlap: place())
-    KNIFE_X, KNIFE_Y = (-0.1, 0.2), (0.04, 0.22)
-    BOARD_X, BOARD_Y = (-0.05, 0.15), (-0.22, -0.1)
+    KNIFE_X, KNIFE_Y = (-0.1, 0.2), (0.06, 0.22)
+    BOARD_X, BOARD_Y = (-0.05, 0.15), (-0.26, -0.12)
 
     def build(self):
         s = self.scale
@@ -36,6 +37,13 @@ class PutKnife(Task):
         # body frame: the handle's centre on the table; the blade sticks out along +x
         parts = [(tuple(self.handle_half), (0, 0, self.handle_half[2])),
                  (tuple(self.blade_half), (self.handle_half[0] + self.blade_half[0], 0, self.blade_half[2]))]
+        # the board first (the larger footprint), then the knife where both fit
+        self.board_half = np.array([0.16 * s, 0.07, 0.01])
+        self.board_yaw = self.rng.uniform(-0.6, 0.6)
+        self.board_xy = self.place(float(np.linalg.norm(self.board_half[:2])), self.BOARD_X, self.BOARD_Y)
+        self.board = self.scene.box("chopping_board", tuple(self.board_half), (*self.board_xy, self.board_half[2]),
+                                    self.colour((0.7, 0.5, 0.3, 1)),
+                                    orn=p.getQuaternionFromEuler([0, 0, self.board_yaw]))
         self.knife_yaw = self.rng.uniform(-np.pi, np.pi)
         middle = self.place(self.length() / 2 + 0.005, self.KNIFE_X, self.KNIFE_Y)
         xy = middle - self.blade_half[0] * np.array([np.cos(self.knife_yaw), np.sin(self.knife_yaw)])
@@ -43,12 +51,6 @@ class PutKnife(Task):
                                          mass=0.1, orn=p.getQuaternionFromEuler([0, 0, self.knife_yaw]))
         p.changeVisualShape(self.knife, -1, shapeIndex=0, rgbaColor=self.colour((0.15, 0.1, 0.08, 1)),
                             physicsClientId=self.cid)   # the handle dark, the blade steel
-        self.board_half = np.array([0.16 * s, 0.07, 0.01])
-        self.board_yaw = self.rng.uniform(-0.6, 0.6)
-        self.board_xy = self.place(float(np.linalg.norm(self.board_half[:2])), self.BOARD_X, self.BOARD_Y)
-        self.board = self.scene.box("chopping_board", tuple(self.board_half), (*self.board_xy, self.board_half[2]),
-                                    self.colour((0.7, 0.5, 0.3, 1)),
-                                    orn=p.getQuaternionFromEuler([0, 0, self.board_yaw]))
         self.robot.graspable = [(self.knife, -1, False)]
 
     def expert(self, run):
