@@ -21,6 +21,7 @@ from .render import CameraRender
 from .robot import STATE_NAMES, Panda
 from .scene import Scene, build_environment
 from .tasks import DEFAULT_TASKS, TASKS
+from .tasks.base import NoFreePlace
 from .world import World
 
 ACTION_CONVENTION = ("the expert's current waypoint: target ee pose (world) and gripper where the segment "
@@ -81,7 +82,10 @@ class PyBulletSource:
         cid = sim.client()
         for attempt in range(self.params.max_attempts):
             attempt_seed = seed if attempt == 0 else derive_seed(seed, "attempt", attempt)
-            world = self._simulate(cid, task_name, attempt_seed)
+            try:
+                world = self._simulate(cid, task_name, attempt_seed)
+            except NoFreePlace:          # a crowded layout counts as a failed attempt
+                continue
             if world.success:
                 return self._render(cid, world, index, seed, attempt_seed, attempt)
         raise RuntimeError(f"pybullet task {task_name!r}: the expert failed {self.params.max_attempts} "

@@ -71,3 +71,19 @@ def test_failed_attempts_are_retried_then_raise(monkeypatch):
     monkeypatch.setattr(PickAndPlace, "success", lambda self: False)
     with pytest.raises(RuntimeError, match="pick_and_place.*seed 5"):
         src.episode(0, 5)
+
+
+def test_a_crowded_layout_is_a_failed_attempt(monkeypatch):
+    from dataengine.sources.pybullet.tasks.base import NoFreePlace
+    from dataengine.sources.pybullet.tasks.pick import PickAndPlace
+    src = PyBulletSource(PyBulletSource.Params(**{**PARAMS, "max_attempts": 3}), "pb")
+    real, calls = PickAndPlace.build, []
+
+    def crowded_once(self):
+        calls.append(1)
+        if len(calls) == 1:
+            raise NoFreePlace("pick_and_place: no free place")
+        real(self)
+    monkeypatch.setattr(PickAndPlace, "build", crowded_once)
+    ep = src.episode(0, 5)
+    assert ep.failed_attempts == 1 and ep.extra["attempt_seed"] != 5

@@ -8,6 +8,10 @@ import pybullet as p
 from .. import randomization as rz
 
 
+class NoFreePlace(RuntimeError):
+    """The sampled layout left no room for an object: the attempt is redrawn with another seed."""
+
+
 class Task:
     name: str = ""
     description: str = ""
@@ -47,7 +51,7 @@ class Task:
             if all(np.linalg.norm(xy - c) > radius + r + 0.01 for c, r in self.occupied):
                 self.occupied.append((xy, radius))
                 return xy
-        raise RuntimeError(f"{self.name}: no free place for an object of radius {radius}")
+        raise NoFreePlace(f"{self.name}: no free place for an object of radius {radius}")
 
     def pos(self, uid: int) -> np.ndarray:
         return np.array(p.getBasePositionAndOrientation(uid, physicsClientId=self.cid)[0])
