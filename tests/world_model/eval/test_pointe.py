@@ -51,7 +51,7 @@ def test_pointe_overfits_a_clip_and_sampling_is_deterministic_per_seed(tmp_path)
     ex = _example()
     cfg = PointETrainConfig(batch_size=8, lr=3e-3, model=PointEConfig(points=32, width=32, layers=2, heads=2,
                                                                       image_size=16))
-    rows = train_pointe("synthetic ring", tmp_path / "pe", cfg, max_steps=200, progress=False, examples=[ex])
+    rows = train_pointe("synthetic ring", tmp_path / "pe", cfg, max_steps=150, progress=False, examples=[ex])
     assert np.mean([r["loss"] for r in rows[-20:]]) < 0.5 * np.mean([r["loss"] for r in rows[:20]])
     sampler = PointESampler(tmp_path / "pe")
     a = sampler.sample_from(ex.image[None], ex.text[None], seed=3, steps=20)
