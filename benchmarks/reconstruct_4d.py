@@ -2,7 +2,7 @@
 
     python benchmarks/reconstruct_4d.py [--json PATH] [--scene pybullet|procedural] [--size 128]
         [--frames 8] [--clips 6] [--preset rlbench] [--corruption flicker|noise|flicker_sharp]
-        [--no-timing] [--solver default|paper]
+        [--no-timing] [--solver default|paper|tol_only]
 
 Scenes: `pybullet` (default): 8 consecutive frames (10 fps) of PyBullet expert episodes, the front
 camera, one task per clip (pick_and_place, push_button, open_drawer, ...), exact flow from the links'
@@ -36,7 +36,8 @@ from world_model.reconstruct.pointcloud import frame_points  # noqa: E402
 from world_model.reconstruct.synthetic import corrupt, procedural_clip, pybullet_clip  # noqa: E402
 from world_model.reconstruct.temporal import SOLVER_PAPER, reconstruct_clip  # noqa: E402
 
-SOLVERS = {"default": {}, "paper": SOLVER_PAPER}   # --solver: reconstruct_clip's default, or the paper's
+# --solver: reconstruct_clip's default, the paper's, or the default's energy tolerance with the paper's CG
+SOLVERS = {"default": {}, "paper": SOLVER_PAPER, "tol_only": dict(SOLVER_PAPER, tol=1e-3)}
 
 VARIANTS = {"integration": dict(use_consistency=False, use_regularisation=False),
             "+consistency": dict(use_consistency=True, use_regularisation=False),
