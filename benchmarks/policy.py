@@ -51,11 +51,12 @@ def demo_recipe(tasks: list[str], demos: int, size: int, seed: int) -> dict:
 def main(argv=None) -> int:
     default_tasks = [t for t in PAPER_TASKS if t in TASKS]
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--tasks", nargs="+", default=default_tasks)
+    ap.add_argument("--tasks", nargs="+", default=default_tasks, help="default: the paper's nine analogues")
     ap.add_argument("--demos", type=int, default=10, help="expert demonstrations per task")
     ap.add_argument("--episodes", type=int, default=10, help="evaluation episodes per task")
     ap.add_argument("--steps", type=int, default=1500, help="training steps per model")
     ap.add_argument("--preset", default="cpu")
+    ap.add_argument("--noise", type=float, default=0.2, help="relative training noise (the paper's 20 %%)")
     ap.add_argument("--size", type=int, default=64, help="image height and width")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--work", type=Path, default=None, help="keep demos and runs here (default: a temp folder)")
@@ -73,21 +74,24 @@ def run(args, work: Path) -> int:
     times = {}
     t0 = time.perf_counter()
     data = work / "demos"
+    # a kept --work folder resumes (an identical recipe's finished build is reused, not rebuilt)
     build(parse_recipe(demo_recipe(args.tasks, args.demos, args.size, args.seed), "policy benchmark"),
-          data, overwrite=True, progress=True)
+          data, overwrite=args.work is None, progress=True)
     times["build_s"] = time.perf_counter() - t0
     runs = []
     for model in MODELS:
         t0 = time.perf_counter()
         out = work / f"run_{model}"
         rc = world_model(["policy", "train", str(data), "--model", model, "--out", str(out), "--preset",
-                          args.preset, "--max-steps", str(args.steps), "--seed", str(args.seed), "--overwrite"])
+                          args.preset, "--max-steps", str(args.steps), "--seed", str(args.seed),
+                          "--noise", str(args.noise), "--overwrite"])
         if rc:
             return rc
         times[f"train_{model}_s"] = time.perf_counter() - t0
         runs.append(str(out))
     t0 = time.perf_counter()
     ev = work / "evaluate.json"
+    columns = sorted(args.tasks, key=lambda t: list(PAPER_TASKS).index(t) if t in PAPER_TASKS else len(PAPER_TASKS))
     rc = world_model(["policy", "evaluate", *runs, "--tasks", *args.tasks, "--episodes", str(args.episodes),
                       "--seed", str(args.seed), "--json", str(ev), "--videos", str(work / "videos")])
     if rc:
@@ -95,10 +99,10 @@ def run(args, work: Path) -> int:
     times["evaluate_s"] = time.perf_counter() - t0
     doc = json.loads(ev.read_text())
     print("\nMeasured here (success %, 95 % Wilson interval) and the paper's Table 4 (RLBench, 100 episodes):")
-    paper_rows = {f"paper: {name}": {"tasks": {t: {"success_rate": v / 100, "ci95": [v / 100, v / 100]}
-                                              for t, v in row.items() if t in args.tasks}}
+    paper_rows = {f"paper: {name}": {"tasks": {t: {"success_rate": v / 100} for t, v in row.items()
+                                               if t in args.tasks}}
                   for name, row in PAPER_TABLE4.items()}
-    print(format_table({**doc["policies"], **paper_rows}, args.tasks))
+    print(format_table({**doc["policies"], **paper_rows}, columns))
     print(f"timings: {', '.join(f'{k} {v:.0f}' for k, v in times.items())}")
     if args.json is not None:
         out = {"policies": doc["policies"], "paper": PAPER_TABLE4, "paper_rows": PAPER_ROW,

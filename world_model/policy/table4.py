@@ -34,7 +34,8 @@ def task_entry(successes: list[bool]) -> dict:
 
 
 def format_table(rows: dict[str, dict], tasks: list[str]) -> str:
-    """Markdown: one row per method, `rate % [low-high]` per task, and the mean over the tasks."""
+    """Markdown: one row per method, `rate % [low-high]` per task (the interval where the entry has
+    one), and the mean over the tasks."""
     head = ["method"] + [PAPER_TASKS.get(t, t.replace("_", " ")) for t in tasks] + ["mean"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, entry in rows.items():
@@ -45,7 +46,8 @@ def format_table(rows: dict[str, dict], tasks: list[str]) -> str:
                 cells.append("")
                 continue
             rates.append(e["success_rate"])
-            cells.append(f"{100 * e['success_rate']:.0f} [{100 * e['ci95'][0]:.0f}-{100 * e['ci95'][1]:.0f}]")
+            ci = f" [{100 * e['ci95'][0]:.0f}-{100 * e['ci95'][1]:.0f}]" if "ci95" in e else ""
+            cells.append(f"{100 * e['success_rate']:.0f}{ci}")
         mean = f"{100 * sum(rates) / len(rates):.0f}" if rates else ""
         lines.append("| " + " | ".join([name] + cells + [mean]) + " |")
     return "\n".join(lines)
