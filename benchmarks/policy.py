@@ -1,6 +1,6 @@
 """Policies on the PyBullet tasks, closed loop, in the paper's Table 4 layout (issue 17).
 
-    python benchmarks/policy.py [--tasks ...] [--demos 10] [--episodes 10] [--steps 1500] [--json PATH]
+    python benchmarks/policy.py [--tasks ...] [--demos 10] [--episodes 10] [--steps 3000] [--json PATH]
 
 Builds `--demos` expert demonstrations per task with the PyBullet source (front + overhead
 cameras, 64x64, every frame kept so keyframes are the expert's own), trains the three policies
@@ -11,8 +11,10 @@ The inverse dynamics models get oracle future keyframes (the expert's, not world
 predictions). Prints the table next to the paper's Table 4 and writes
 `{"policies": {name: {"tasks": {task: {"success_rate": .., "episodes": ..}}}}, "paper": ..., "config": ...}`.
 
-Sizing (2 cores, the full 9 tasks): building ~0.4 s per demo, training ~0.1-0.2 s per step per
-model, evaluation ~4 rollouts (replay + 3 policies) of 5-15 s per episode.
+Sizing, measured on the 2-core machine while it was shared (load ~14): building ~7 s per demo,
+training the tiny preset 13-20 steps/s per model, evaluating ~12 s per episode (expert + 4
+rollouts). The defaults on all nine tasks (90 demos, 3 x 3000 steps, 90 episodes): about
+11 + 10 + 18 = 40 minutes, well inside 2 hours.
 """
 
 from __future__ import annotations
@@ -54,8 +56,8 @@ def main(argv=None) -> int:
     ap.add_argument("--tasks", nargs="+", default=default_tasks, help="default: the paper's nine analogues")
     ap.add_argument("--demos", type=int, default=10, help="expert demonstrations per task")
     ap.add_argument("--episodes", type=int, default=10, help="evaluation episodes per task")
-    ap.add_argument("--steps", type=int, default=1500, help="training steps per model")
-    ap.add_argument("--preset", default="cpu")
+    ap.add_argument("--steps", type=int, default=3000, help="training steps per model")
+    ap.add_argument("--preset", default="tiny", help="tiny (256 points) | cpu (1024) | paper (8192)")
     ap.add_argument("--noise", type=float, default=0.2, help="relative training noise (the paper's 20 %%)")
     ap.add_argument("--size", type=int, default=64, help="image height and width")
     ap.add_argument("--seed", type=int, default=0)
