@@ -85,11 +85,12 @@ def refine_frame(normal, mask, K, given, lam, target, weights: TemporalWeights, 
 
 # The solver settings before issue 18's speed work (BiNI's stopping rule, inner CG to 1e-4):
 # reconstruct_clip(..., **SOLVER_PAPER) is the baseline of benchmarks/reconstruct_real.py. The default
-# since stops IRLS at a relative energy change of 1e-3 with inner CG to 1e-3: about half the IRLS and a
-# third of the CG iterations, errors equal to 3 digits on clips with truth (docs/reconstruction.md; the
-# data terms keep these inexact solves from the local-minimum hopping that made solve_bini keep 1e-4
-# for DiLiGenT, which has none). init="previous" (warm start) saves more iterations but costs
-# accuracy (the previous frame's errors and discontinuities carry over), so it is not the default.
+# since stops IRLS at a relative energy change of 1e-3 with inner CG to 1e-3: about half the IRLS and
+# 40 % of the CG iterations, 2.4x faster on TesserAct's clips; on clips with truth AbsRel equal at
+# 320x240 and 2.5 % higher on the 128x128 ablation clips (docs/reconstruction.md). solve_bini itself
+# keeps 1e-4: on DiLiGenT, without data terms, inexact solves pick worse local minima. init="previous"
+# (warm start) saves more iterations but costs accuracy (the previous frame's errors and
+# discontinuities carry over), so it is not the default.
 SOLVER_PAPER = dict(init="given", tol=1e-4, cg_rtol=1e-4)
 DEFAULT_SOLVER = dict(tol=1e-3, cg_rtol=1e-3)
 
