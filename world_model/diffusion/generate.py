@@ -2,7 +2,7 @@
 
     world-model generate --image first.png --instruction "open the drawer" --run RUN --out DIR
                          [--depth D.npy] [--normal N.npy] [--embodiment franka_panda] [--seed S]
-                         [--frames F] [--steps N] [--no-guidance] [--reconstruct --near M --far M]
+                         [--frames F] [--steps N] [--no-guidance] [--reconstruct [--near M --far M]]
                          [--layout dataset|tesseract]
 
 DIR is a dataset folder (one sample: rgb, relative depth with 0 = near, normals in the OpenCV
@@ -12,8 +12,9 @@ plus DIR/preview.mp4, RGB | depth | normals side by side. The first frame's dept
 conditioning is zero, as for the 5 % of training samples whose conditioning was dropped.
 The same run, inputs and seed give the same sample. `--reconstruct` chains `world-model
 reconstruct` (DIR/recon: refined depth and per-frame point clouds), mapping the relative depth to
-metres with --near/--far. `--layout tesseract` also writes DIR/tesseract/<id>.mp4 (+ .json sidecar
-with the instruction) in TesserAct's published layout, which the `tesseract` source reads back.
+metres with --near/--far (default: fitted from the normals). `--layout tesseract` also writes
+DIR/tesseract/<id>.mp4 (+ .json sidecar with the instruction) in TesserAct's published layout,
+which the `tesseract` source reads back.
 """
 
 from __future__ import annotations
@@ -193,8 +194,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-guidance", action="store_true", help="one pass per step (s_text = s_image = 1)")
     p.add_argument("--reconstruct", action="store_true",
                    help="then run `world-model reconstruct` on the sample into DIR/recon (4D point clouds)")
-    p.add_argument("--near", type=float, default=0.5, help="with --reconstruct: metres of relative depth 0")
-    p.add_argument("--far", type=float, default=2.0, help="with --reconstruct: metres of relative depth 1")
+    p.add_argument("--near", type=float, help="with --reconstruct: metres of relative depth 0 (default: the "
+                   "far/near ratio fitted from the generated normals, as `world-model reconstruct` does)")
+    p.add_argument("--far", type=float, help="with --reconstruct: metres of relative depth 1 (see --near)")
 
 
 def run(args) -> int:
@@ -213,9 +215,12 @@ def run(args) -> int:
     if args.reconstruct:
         from world_model.cli import main
 
-        # The generated depth is relative: --near/--far say which metres its 0 and 1 stand for.
-        code = main(["reconstruct", str(out), "--out", str(out / "recon"), "--near", str(args.near),
-                     "--far", str(args.far)])
+        # The generated depth is relative: --near/--far say which metres its 0 and 1 stand for;
+        # without them reconstruct fits the range from the normals (a fixed 0.5/2 m guess made
+        # generated arms jump deeper: issue 18).
+        planes = [a for name in ("near", "far") if getattr(args, name) is not None
+                  for a in (f"--{name}", str(getattr(args, name)))]
+        code = main(["reconstruct", str(out), "--out", str(out / "recon"), *planes])
         if code:
             return code
     return 0

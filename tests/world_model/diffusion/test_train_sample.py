@@ -102,9 +102,10 @@ def test_generate_writes_a_dataset_sample_deterministically(built_dataset, tmp_p
     np.save(tmp_path / "d.npy", depth)
     np.save(tmp_path / "n.npy", normal)
     assert main([*args, "--out", str(tmp_path / "g3"), "--depth", str(tmp_path / "d.npy"), "--normal",
-                 str(tmp_path / "n.npy"), "--reconstruct", "--near", "0.5", "--far", "1.5"]) == 0
+                 str(tmp_path / "n.npy"), "--reconstruct"]) == 0
     summary = json.loads((tmp_path / "g3" / "recon" / "summary.json").read_text())
     assert list(summary["clips"]) == [a["key"]] and summary["clips"][a["key"]]["frames"] == 5
+    assert summary["clips"][a["key"]]["depth_range"]     # no --near/--far: fitted from the normals
 
 
 def test_generate_names_bad_inputs(tmp_path, capsys):
