@@ -71,7 +71,7 @@ def evaluate(policies: list[LoadedPolicy], cfg: EvalConfig) -> Results:
                 keep = cfg.videos is not None or cfg.rrd is not None
                 r = rollout(env, oracle, policy, rng, keep_frames=keep)
                 wins[name].append(r.success)
-                _save(cfg, name, task, e, r, view)
+                _save(cfg, name, task, e, r)
             done += 1
             if cfg.progress:
                 _progress(done, total, start, task, wins)
@@ -107,7 +107,7 @@ def _oracles(task: str, cfg: EvalConfig, view: dict, used: set[int]):
         yield oracle
 
 
-def _save(cfg: EvalConfig, name: str, task: str, e: int, r, view: dict) -> None:
+def _save(cfg: EvalConfig, name: str, task: str, e: int, r) -> None:
     stem = f"{name.split(' ')[0]}_{task}_{e:03d}"
     if cfg.videos is not None:
         save_video(cfg.videos / f"{stem}.mp4", r.frames, fps=2.0)      # one frame per keyframe
