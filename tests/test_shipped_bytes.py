@@ -1,6 +1,10 @@
 """The fast shipped recipes build byte-identical shards to the recorded digests: refactors (issue 14's
 moves, a new modality table) must not change a single stored byte. PNG bytes depend on the OpenCV and
-zlib builds, so the digests hold for the versions in constraints.txt."""
+zlib builds, so the digests hold for the versions in constraints.txt.
+
+A change that is meant to change the bytes (new keyframes, a new task) records new digests with
+`python -m tests.test_shipped_bytes --write` from the repository root (run as a module: as a file
+path, tests/ would shadow the real packages), and says so in its commit."""
 
 from __future__ import annotations
 
