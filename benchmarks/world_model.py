@@ -37,31 +37,50 @@ from world_model.diffusion.sample import Guidance  # noqa: E402
 from world_model.diffusion.train import TRAIN_PRESETS, train  # noqa: E402
 
 
-def step_timing(preset: str, steps: int = 3) -> dict:
-    """Forward + backward + AdamW on a batch of the preset's shape (random latents)."""
+def step_timing(preset: str, steps: int = 3, device: str = "cpu") -> dict:
+    """Forward + backward + AdamW on a batch of the preset's shape (random latents), with the
+    preset's precision (bf16 autocast) and gradient checkpointing, on `device`. Latent size: the
+    pixel codec's (H/2, W/2, every frame) for the CPU presets, the CogVideoX VAE's (H/8, W/8,
+    (frames - 1) / 4 + 1) for the paper preset."""
     cfg = TRAIN_PRESETS[preset]
     m = get_preset(preset)
     torch.manual_seed(0)
-    model = RGBDNTransformer(m)
+    dev = torch.device(device)
+    model = RGBDNTransformer(m).to(dev)
+    if cfg.grad_checkpointing:
+        model.transformer.enable_gradient_checkpointing()
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
-    F, h, w = cfg.frames, cfg.height // 2, cfg.width // 2
-    x = torch.randn(cfg.batch_size, F, 6 * m.latent_channels, h, w)
-    text = torch.randn(cfg.batch_size, m.max_text_tokens, m.text_dim)
-    t = torch.randint(0, 1000, (cfg.batch_size,))
+    vae = preset == "paper"
+    F = (cfg.frames - 1) // 4 + 1 if vae else cfg.frames
+    h, w = (cfg.height // 8, cfg.width // 8) if vae else (cfg.height // 2, cfg.width // 2)
+    x = torch.randn(cfg.batch_size, F, 6 * m.latent_channels, h, w, device=dev)
+    text = torch.randn(cfg.batch_size, m.max_text_tokens, m.text_dim, device=dev)
+    t = torch.randint(0, 1000, (cfg.batch_size,), device=dev)
     times = []
     for i in range(steps + 1):
+        _sync(dev)
         t0 = time.perf_counter()
-        loss = model(x, text, t).square().mean()
+        with torch.autocast(dev.type, dtype=torch.bfloat16, enabled=cfg.precision == "bf16"):
+            out = model(x, text, t)
+        loss = out.float().square().mean()
         opt.zero_grad()
         loss.backward()
         opt.step()
+        _sync(dev)
         if i:                                   # the first step pays one-off allocations
             times.append(time.perf_counter() - t0)
     return {"preset": preset, "params_M": round(sum(p.numel() for p in model.parameters()) / 1e6, 2),
             "batch": cfg.batch_size, "frames": F, "size": f"{cfg.height}x{cfg.width}",
             "step_s": round(float(np.median(times)), 3),
             "clips_per_s": round(cfg.batch_size / float(np.median(times)), 2),
-            "peak_rss_GB": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20, 2)}
+            "peak_rss_GB": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20, 2),
+            "device": str(dev), "precision": cfg.precision, "grad_checkpointing": cfg.grad_checkpointing,
+            "peak_gpu_GB": round(torch.cuda.max_memory_allocated(dev) / 2**30, 2) if dev.type == "cuda" else None}
+
+
+def _sync(dev: torch.device) -> None:
+    if dev.type == "cuda":
+        torch.cuda.synchronize(dev)
 
 
 def evaluate(run: Path, data: str, split: str, clips: int, steps: int, guidance: Guidance) -> dict:
@@ -116,15 +135,24 @@ def main() -> int:
     ap.add_argument("--max-steps", type=int, default=10**9, help="training step budget")
     ap.add_argument("--guidance", type=float, nargs=2, default=[7.5, 1.5], metavar=("TEXT", "IMAGE"))
     ap.add_argument("--sample-steps", type=int, default=25)
-    ap.add_argument("--presets", nargs="+", default=["tiny", "small"])
+    ap.add_argument("--presets", nargs="+", default=["tiny", "small"],
+                    help="presets to time (paper: 5B parameters, a GPU with ~80 GB; not a CPU preset)")
+    ap.add_argument("--device", default="cpu", help="where the step timing runs (cuda for the paper preset)")
+    ap.add_argument("--skip-quality", action="store_true", help="step timing only (e.g. on a GPU machine)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
-    timing = [step_timing(p) for p in args.presets]
-    print("| preset | params (M) | batch x frames x size | step (s) | clips/s | peak RSS (GB) |")
-    print("|---|---|---|---|---|---|")
+    timing = [step_timing(p, device=args.device) for p in args.presets]
+    print("| preset | params (M) | batch x frames x size | device, precision | step (s) | clips/s | "
+          "peak RSS (GB) | peak GPU (GB) |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in timing:
         print(f"| {r['preset']} | {r['params_M']} | {r['batch']} x {r['frames']} x {r['size']} | "
-              f"{r['step_s']} | {r['clips_per_s']} | {r['peak_rss_GB']} |")
+              f"{r['device']}, {r['precision']} | {r['step_s']} | {r['clips_per_s']} | {r['peak_rss_GB']} | "
+              f"{r['peak_gpu_GB'] if r['peak_gpu_GB'] is not None else '-'} |")
+    if args.skip_quality:
+        if args.json:
+            args.json.write_text(json.dumps({"presets": to_json(timing, {}, [])["presets"]}, indent=1))
+        return 0
     data = ensure_data(args.data)
     with tempfile.TemporaryDirectory() as tmp:
         run = Path(tmp) / "tiny"

@@ -227,3 +227,16 @@ def test_an_rgb_only_run_learns_and_predicts_rgb_alone(built_dataset, tmp_path, 
     assert main(["train", str(built_dataset), "--out", str(tmp_path / "x"), "--max-steps", "1",
                  "--modalities", "depth"]) == 2
     assert "expected rgb" in capsys.readouterr().err
+
+
+def test_bf16_autocast_and_gradient_checkpointing_train_close_to_fp32(built_dataset, tmp_path):
+    """The paper preset's memory settings, on a tiny model: the same data and noise, losses close to
+    fp32's (bf16 keeps ~3 significant digits), and a bad precision is a named error."""
+    from dataclasses import replace
+
+    fp32 = train(str(built_dataset), tmp_path / "a", CFG, max_steps=2, progress=False)
+    bf16 = train(str(built_dataset), tmp_path / "b", replace(CFG, precision="bf16", grad_checkpointing=True),
+                 max_steps=2, progress=False)
+    assert [r["loss"] for r in bf16] == pytest.approx([r["loss"] for r in fp32], rel=0.05)
+    with pytest.raises(InputError, match="precision"):
+        train(str(built_dataset), tmp_path / "c", replace(CFG, precision="fp8"), max_steps=1, progress=False)
