@@ -5,6 +5,18 @@ colour) goes through one shared PointNet (a per-point MLP, then max- and mean-po
 points: Qi et al. 2017); the two global features, their difference and the instruction embedding
 are joined and a 4-layer MLP gives the 7-DoF action (actions.py's 10 outputs). Training adds the
 paper's relative Gaussian noise to the point coordinates (not the colours).
+
+Two additions to the paper's model, both switchable for ablations:
+- `change`: each point also carries its distance to the other state's cloud (states.py), so the
+  points that move between s_i and s_{i+1} (the gripper, a lid, a door) stand out to a per-point MLP
+  that otherwise sees one point at a time.
+- `head="vote"`: the end-effector position and orientation are voted by the future state's points
+  (each point predicts an offset from itself to the target and a weight: the idea of Qi et al.
+  2019's VoteNet), then refined by a second PointNet that sees the points near the vote in
+  coordinates relative to it (Frustum PointNets' centre refinement), rather than regressed from the
+  pooled feature (`head="global"`, the paper's). The target is where the gripper is in s_{i+1}: read
+  off the points there, the position error on held-out pairs fell from 45-69 mm (pooled) to 9 mm
+  (docs/policy.md). The gripper bit stays global.
 """
 
 from __future__ import annotations
@@ -15,7 +27,7 @@ from torch import nn
 
 from .actions import OUT_DIM
 from .mlp import mlp
-from .states import State, relative_noise, sample_cloud
+from .states import CLOUD_CENTRE, CLOUD_SCALE, State, relative_noise, sample_cloud, sample_with_change
 from .text import TEXT_DIM
 
 # size presets: points sampled per state, per-point MLP widths, MLP hidden width
@@ -24,10 +36,13 @@ PRESETS = {
     "cpu": dict(points=1024, widths=(64, 128, 256), hidden=256),
     "paper": dict(points=8192, widths=(64, 128, 256, 1024), hidden=512),
 }
+HEADS = ("vote", "global")
+LOCAL_RADIUS = 0.25      # network units (15 cm): the refinement's view around the vote, the hand and fingers
 
 
 class PointNetEncoder(nn.Module):
-    """[B, N, 6] points -> [B, 2 * widths[-1]] (max and mean over the points)."""
+    """[B, N, in_dim] points -> per-point features [B, N, widths[-1]] and the global feature
+    [B, 2 * widths[-1]] (max and mean over the points)."""
 
     def __init__(self, widths=(64, 128, 256), in_dim: int = 6):
         super().__init__()
@@ -38,34 +53,78 @@ class PointNetEncoder(nn.Module):
                 layers.append(nn.ReLU())
             d = w
         self.net = nn.Sequential(*layers)
-        self.out_dim = 2 * d
+        self.point_dim, self.out_dim = d, 2 * d
 
-    def forward(self, points: torch.Tensor) -> torch.Tensor:
+    def forward(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         f = self.net(points)
-        return torch.cat([f.max(dim=1).values, f.mean(dim=1)], dim=1)
+        return f, torch.cat([f.max(dim=1).values, f.mean(dim=1)], dim=1)
 
 
 class PointCloudID(nn.Module):
     needs_future = True
 
-    def __init__(self, points: int = 1024, widths=(64, 128, 256), hidden: int = 256, noise: float = 0.2):
+    def __init__(self, points: int = 1024, widths=(64, 128, 256), hidden: int = 256, noise: float = 0.2,
+                 head: str = "vote", change: bool = True):
         super().__init__()
-        self.points, self.noise = int(points), float(noise)
-        self.encoder = PointNetEncoder(tuple(widths))
-        self.head = mlp(3 * self.encoder.out_dim + TEXT_DIM, hidden, OUT_DIM)
+        if head not in HEADS:
+            raise ValueError(f"pointnet_id: head {head!r} unknown; known: {', '.join(HEADS)}")
+        self.points, self.noise, self.head_kind, self.change = int(points), float(noise), head, bool(change)
+        self.encoder = PointNetEncoder(tuple(widths), in_dim=7 if self.change else 6)
+        joined = 3 * self.encoder.out_dim + TEXT_DIM
+        self.head = mlp(joined, hidden, OUT_DIM)
+        if head == "vote":
+            self.context = nn.Linear(joined, hidden)
+            self.vote = mlp(self.encoder.point_dim + hidden, hidden, 3 + 6 + 1, layers=3)
+            self.local = PointNetEncoder(tuple(widths), in_dim=self.encoder.net[0].in_features)
+            self.refine = mlp(self.local.out_dim + hidden, hidden, 3 + 6)
+        # the action codec's position normalisation (set by training, stored in the checkpoint): votes
+        # are cloud coordinates, the loss and the codec want normalised positions
+        self.register_buffer("position_mean", torch.zeros(3))
+        self.register_buffer("position_spread", torch.ones(3))
+
+    def set_position_normalisation(self, mean, spread) -> None:
+        self.position_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
+        self.position_spread.copy_(torch.as_tensor(spread, dtype=torch.float32))
 
     def inputs(self, now: list[State], future: list[State], rng: np.random.Generator, train: bool) -> dict:
-        return {"now": self._clouds(now, rng, train), "future": self._clouds(future, rng, train)}
+        return {"now": self._clouds(now, future, rng, train), "future": self._clouds(future, now, rng, train)}
 
-    def _clouds(self, states: list[State], rng, train: bool) -> torch.Tensor:
+    def _clouds(self, states: list[State], others: list[State], rng, train: bool) -> torch.Tensor:
         out = []
-        for s in states:
-            pts = sample_cloud(s.cloud(), self.points, rng)
+        for s, other in zip(states, others):
+            pts = sample_with_change(s, other, self.points, rng) if self.change else \
+                sample_cloud(s.cloud(), self.points, rng)
             if train:
                 pts[:, :3] = relative_noise(pts[:, :3], self.noise, rng)
             out.append(pts)
-        return torch.from_numpy(np.stack(out))
+        return torch.from_numpy(np.stack(out).astype(np.float32))
 
     def forward(self, inputs: dict, text: torch.Tensor) -> torch.Tensor:
-        a, b = self.encoder(inputs["now"]), self.encoder(inputs["future"])
-        return self.head(torch.cat([a, b, b - a, text], dim=1))
+        (_, a), (fb, b) = self.encoder(inputs["now"]), self.encoder(inputs["future"])
+        joined = torch.cat([a, b, b - a, text], dim=1)
+        out = self.head(joined)
+        if self.head_kind == "global":
+            return out
+        ctx = torch.relu(self.context(joined))[:, None].expand(-1, fb.shape[1], -1)
+        v = self.vote(torch.cat([fb, ctx], dim=2))                         # [B, N, 10]
+        w = torch.softmax(v[..., 9], dim=1)[..., None]                     # each point's say
+        target = (w * (inputs["future"][..., :3] + v[..., :3])).sum(1)     # cloud coordinates
+        rotation = (w * v[..., 3:9]).sum(1)
+        fine, turn = self._refine(inputs["future"], target, ctx[:, 0])
+        world = (target + fine) * float(CLOUD_SCALE) + torch.from_numpy(CLOUD_CENTRE)
+        position = (world - self.position_mean) / self.position_spread
+        return torch.cat([position, rotation + turn, out[:, 9:]], dim=1)
+
+    def _refine(self, points: torch.Tensor, coarse: torch.Tensor, ctx: torch.Tensor):
+        """A second look around the vote (Frustum PointNets' centre refinement): the future points
+        within LOCAL_RADIUS of it, in coordinates relative to it, through their own PointNet; the
+        residual position (within the radius) and a rotation correction. Relative coordinates make
+        the gripper's shape the same wherever it is, so a small residual is what is regressed."""
+        rel = (points[..., :3] - coarse.detach()[:, None]) / LOCAL_RADIUS
+        near = (rel.norm(dim=2, keepdim=True) < 1).float()                  # [B, N, 1]
+        f, _ = self.local(torch.cat([rel, points[..., 3:]], dim=2))
+        pooled = torch.cat([(f - 1e4 * (1 - near)).max(dim=1).values,
+                            (f * near).sum(1) / near.sum(1).clamp(min=1)], dim=1)
+        pooled = pooled * (near.sum(1) > 0).float()                         # nothing near: no correction
+        r = self.refine(torch.cat([pooled, ctx], dim=1))
+        return torch.tanh(r[:, :3]) * LOCAL_RADIUS, r[:, 3:]

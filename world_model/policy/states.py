@@ -12,7 +12,7 @@ the same cloud up to the table's side faces.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -25,6 +25,9 @@ KEEP_HIGH = np.array([0.65, 0.8, 1.2])
 # coordinates are fed to the networks centred and scaled to about [-1, 1]
 CLOUD_CENTRE = np.array([0.0, 0.0, 0.4], np.float32)
 CLOUD_SCALE = np.float32(0.6)
+# change_feature's range, in the network's units (0.05 = 3 cm): about two pixels' footprint at 64x64
+CHANGE_REACH = 0.05
+CHANGED_SHARE = 0.25     # of a state's sampled points, drawn from those that changed against the other state
 
 
 @dataclass
@@ -39,6 +42,25 @@ class View:
 class State:
     views: dict[str, View]   # camera name -> view, in the run's camera order
     _cloud: np.ndarray | None = None
+    _tree: object | None = None
+    _changes: dict = field(default_factory=dict)
+
+    def tree(self):
+        """A KD-tree of the cloud's coordinates in the network's units (built once)."""
+        if self._tree is None:
+            from scipy.spatial import cKDTree
+
+            self._tree = cKDTree((self.cloud()[:, :3] - CLOUD_CENTRE) / CLOUD_SCALE)
+        return self._tree
+
+    def change_against(self, other: State) -> np.ndarray:
+        """[M] change_feature of every point of this cloud against `other` (computed once per other
+        state; the cache holds `other` itself, so an id is never reused for another state)."""
+        hit = self._changes.get(id(other))
+        if hit is None or hit[0] is not other:
+            hit = (other, change_feature(_network_units(self.cloud()), other))
+            self._changes[id(other)] = hit
+        return hit[1]
 
     def cloud(self) -> np.ndarray:
         """[M, 6] float32: every kept world point (x, y, z) and its colour in [0, 1] (computed once:
@@ -81,11 +103,43 @@ def sample_cloud(cloud: np.ndarray, n: int, rng: np.random.Generator, above: flo
     cloud gives zeros (nothing of the scene in view)."""
     if len(cloud) == 0:
         return np.zeros((n, 6), np.float32)
+    return _network_units(cloud[_strata(cloud, n, rng, above)])
+
+
+def sample_with_change(state: State, other: State, n: int, rng: np.random.Generator,
+                       share: float = CHANGED_SHARE, above: float = 0.5) -> np.ndarray:
+    """[n, 7]: sample_cloud's points and each point's change_feature against `other`, a `share` of
+    the points drawn from those that changed (the gripper and what it moves get dense coverage,
+    where the pose is read; the rest as sample_cloud draws them)."""
+    cloud = state.cloud()
+    if len(cloud) == 0:
+        return np.zeros((n, 7), np.float32)
+    change = state.change_against(other)
+    moved = np.flatnonzero(change >= 0.5)
+    n_moved = int(round(n * share)) if len(moved) else 0
+    idx = np.concatenate([_draw(moved, n_moved, rng), _strata(cloud, n - n_moved, rng, above)])
+    return np.concatenate([_network_units(cloud[idx]), change[idx, None]], axis=1).astype(np.float32)
+
+
+def change_feature(points: np.ndarray, other: State, reach: float = CHANGE_REACH) -> np.ndarray:
+    """[n] how far each point (network units) lies from the other state's cloud, in units of
+    `reach` and clipped at 1: 0 where the scene is unchanged, 1 where something moved in or out
+    (the gripper, an opened door) by `reach` or more. An empty other cloud counts as all changed."""
+    if len(other.cloud()) == 0:
+        return np.ones(len(points), np.float32)
+    dist, _ = other.tree().query(points[:, :3], k=1)
+    return np.minimum(dist / reach, 1.0).astype(np.float32)
+
+
+def _strata(cloud: np.ndarray, n: int, rng: np.random.Generator, above: float) -> np.ndarray:
     high = np.flatnonzero(cloud[:, 2] > TABLE_TOP_Z + 0.01)
     low = np.flatnonzero(cloud[:, 2] <= TABLE_TOP_Z + 0.01)
     n_high = n if len(low) == 0 else 0 if len(high) == 0 else int(round(n * above))
-    idx = np.concatenate([_draw(high, n_high, rng), _draw(low, n - n_high, rng)])
-    out = cloud[idx].copy()
+    return np.concatenate([_draw(high, n_high, rng), _draw(low, n - n_high, rng)])
+
+
+def _network_units(points: np.ndarray) -> np.ndarray:
+    out = points.copy()
     out[:, :3] = (out[:, :3] - CLOUD_CENTRE) / CLOUD_SCALE
     return out
 

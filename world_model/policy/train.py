@@ -30,6 +30,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cameras", nargs="+", default=["front", "overhead"],
                    help="cameras whose depth makes the point cloud; the image models use the first")
     p.add_argument("--points", type=int, default=None, help="points per state (pointnet_id; preset's by default)")
+    p.add_argument("--head", default=None, choices=["vote", "global"],
+                   help="pointnet_id's position/orientation head: vote (default: the future points vote) or "
+                        "global (the paper's MLP on the pooled features)")
+    p.add_argument("--no-change", dest="change", action="store_false", default=None,
+                   help="pointnet_id: leave out the per-point distance to the other state's cloud")
     p.add_argument("--noise", type=float, default=0.2, help="relative Gaussian noise in training (the paper's 20 %%)")
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--lr", type=float, default=1e-3)
@@ -43,7 +48,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def policy_config(args) -> dict:
     cfg = {"model": args.model, "preset": args.preset, "noise": args.noise, "points": args.points,
-           "camera": args.cameras[0]}
+           "camera": args.cameras[0], "head": args.head, "change": args.change}
+    if args.model != "pointnet_id" and (args.head is not None or args.change is not None):
+        raise InputError("--head and --no-change apply to --model pointnet_id only")
     model_kwargs(cfg)                                    # a bad preset fails before anything is read
     return {k: v for k, v in cfg.items() if v is not None}
 

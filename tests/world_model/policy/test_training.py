@@ -4,6 +4,7 @@ the same weights and actions."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from world_model.policy.actions import ActionCodec
@@ -15,11 +16,11 @@ from world_model.policy.training import TrainConfig, pairs_of, train_model
 EMBED = InstructionEmbedder()
 
 
-def _train(demos, model: str, steps: int, seed: int = 0, noise: float = 0.0):
+def _train(demos, model: str, steps: int, seed: int = 0, noise: float = 0.0, **extra):
     pairs = pairs_of(demos)
     codec = ActionCodec.fit(np.stack([p.action for p in pairs]))
     torch.manual_seed(seed)
-    m = make_policy({"model": model, "preset": "tiny", "noise": noise, "points": 128})
+    m = make_policy({"model": model, "preset": "tiny", "noise": noise, "points": 128, **extra})
     hist = train_model(m, pairs, codec, EMBED, TrainConfig(steps=steps, batch_size=16, lr=3e-3, seed=seed),
                        progress=False)
     return m, codec, pairs, hist
@@ -51,10 +52,39 @@ def test_a_policy_overfits_one_tasks_demos(pick_demos):
     assert (pred[:, 6] == act[:, 6]).mean() >= 0.9
 
 
-def test_pointnet_id_learns(pick_demos):
+@pytest.mark.parametrize("extra", [{}, {"head": "global", "change": False}], ids=["vote", "paper_head"])
+def test_pointnet_id_learns(pick_demos, extra):
     demos = load_demos(pick_demos, ["front"])
-    _, _, _, hist = _train(demos, "pointnet_id", steps=60)
+    m, codec, pairs, hist = _train(demos, "pointnet_id", steps=60, **extra)
     assert hist[-1]["loss"] < 0.7 * hist[0]["loss"]
+    if not extra:      # the vote's world positions are put in the codec's units by training
+        assert torch.allclose(m.position_mean, torch.tensor(codec.mean, dtype=torch.float32))
+
+
+def test_refinement_sees_the_gripper_relative_to_the_vote(pick_demos):
+    """The second look reads points in coordinates relative to the coarse vote: moving the cloud and
+    the vote together by 5 cm leaves its correction unchanged (the residual it regresses does not
+    depend on where in the workspace the gripper is), and points beyond its radius do not count."""
+    from world_model.policy.pointnet import LOCAL_RADIUS, PointCloudID
+
+    demos = load_demos(pick_demos, ["front"])
+    pair = pairs_of(demos)[0]
+    torch.manual_seed(0)
+    m = PointCloudID(points=64, widths=(16, 32), hidden=32).eval()
+    pts = m.inputs([pair.now], [pair.future], np.random.default_rng(0), train=False)["future"]
+    coarse, ctx = pts[:, 5, :3].clone(), torch.randn(1, 32)
+    shift = torch.tensor([0.0, 0.08, 0.0])
+    moved = pts.clone()
+    moved[..., :3] += shift
+    with torch.no_grad():
+        a, b = m._refine(pts, coarse, ctx), m._refine(moved, coarse + shift, ctx)
+        far = pts.clone()
+        far_mask = (pts[..., :3] - coarse[:, None]).norm(dim=2) >= LOCAL_RADIUS
+        far[far_mask] += 10.0                                   # move what it should not see far away
+        c = m._refine(far, coarse, ctx)
+    for x, y in ((a, b), (a, c)):
+        torch.testing.assert_close(x[0], y[0], atol=1e-5, rtol=0)
+        torch.testing.assert_close(x[1], y[1], atol=1e-5, rtol=0)
 
 
 def test_same_seed_same_weights_and_actions(pick_demos):
