@@ -34,11 +34,16 @@ from dataengine.recipe import parse_recipe  # noqa: E402
 from dataengine.shards import atomic_write_bytes  # noqa: E402
 from dataengine.sources.pybullet.tasks import TASKS  # noqa: E402
 from world_model.cli import main as world_model  # noqa: E402
+from world_model.policy.evaluate import REPLAY as REPLAY_ROW  # noqa: E402
 from world_model.policy.table4 import PAPER_TABLE4, PAPER_TASKS, format_table  # noqa: E402
 
-MODELS = ("pointnet_id", "image_id", "image_bc")
-PAPER_ROW = {"pointnet_id (oracle keyframes)": "4DWM (Ours)", "image_id (oracle keyframes)": "UniPi*",
-             "image_bc": "Image-BC"}
+# run folder name -> extra `policy train` arguments; pointnet_id/global is the paper's own ID (the
+# pooled-feature head, no change feature), trained and evaluated beside ours as the ablation
+MODELS = {"pointnet_id": ["--model", "pointnet_id"], "image_id": ["--model", "image_id"],
+          "image_bc": ["--model", "image_bc"],
+          "pointnet_id_global": ["--model", "pointnet_id", "--head", "global", "--no-change"]}
+ID_ROW, ID2D_ROW, BC_ROW = "pointnet_id (oracle keyframes)", "image_id (oracle keyframes)", "image_bc"
+PAPER_ROW = {ID_ROW: "4DWM (Ours)", ID2D_ROW: "UniPi*", BC_ROW: "Image-BC"}
 
 
 def demo_recipe(tasks: list[str], demos: int, size: int, seed: int) -> dict:
@@ -58,7 +63,10 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=10, help="evaluation episodes per task")
     ap.add_argument("--steps", type=int, default=3000, help="training steps per model")
     ap.add_argument("--preset", default="tiny", help="tiny (256 points) | cpu (1024) | paper (8192)")
-    ap.add_argument("--noise", type=float, default=0.2, help="relative training noise (the paper's 20 %%)")
+    ap.add_argument("--noise", type=float, default=0.02,
+                    help="relative training noise (the paper's 20 %% is meant for predicted keyframes; with oracle "
+                         "ones it costs the point model a factor 2 in position error: docs/policy.md)")
+    ap.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
     ap.add_argument("--size", type=int, default=64, help="image height and width")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--work", type=Path, default=None, help="keep demos and runs here (default: a temp folder)")
@@ -81,10 +89,10 @@ def run(args, work: Path) -> int:
           data, overwrite=args.work is None, progress=True)
     times["build_s"] = time.perf_counter() - t0
     runs = []
-    for model in MODELS:
+    for model in args.models:
         t0 = time.perf_counter()
         out = work / f"run_{model}"
-        rc = world_model(["policy", "train", str(data), "--model", model, "--out", str(out), "--preset",
+        rc = world_model(["policy", "train", str(data), *MODELS[model], "--out", str(out), "--preset",
                           args.preset, "--max-steps", str(args.steps), "--seed", str(args.seed),
                           "--noise", str(args.noise), "--overwrite"])
         if rc:
@@ -106,13 +114,35 @@ def run(args, work: Path) -> int:
                   for name, row in PAPER_TABLE4.items()}
     print(format_table({**doc["policies"], **paper_rows}, columns))
     print(f"timings: {', '.join(f'{k} {v:.0f}' for k, v in times.items())}")
+    targets = check_targets(doc["policies"], columns)
+    for line in targets["lines"]:
+        print(line)
     if args.json is not None:
-        out = {"policies": doc["policies"], "paper": PAPER_TABLE4, "paper_rows": PAPER_ROW,
+        out = {"policies": doc["policies"], "targets": targets, "paper": PAPER_TABLE4, "paper_rows": PAPER_ROW,
                "future_keyframes": doc["future_keyframes"], "eval_seeds": doc["eval_seeds"], "seconds": times,
                "config": {k: v for k, v in vars(args).items() if k not in ("json", "work")}}
         args.json.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(args.json, json.dumps(out, indent=1, default=str).encode())
     return 0
+
+
+def check_targets(rows: dict, tasks: list[str]) -> dict:
+    """The issue's targets as they came out: the 4D ID at >= 90 % of the keyframe replay's success
+    on each task, and the ordering 4D ID > 2D ID > Image-BC on average."""
+    def rate(row, t):
+        return rows[row]["tasks"][t]["success_rate"] if row in rows else None
+
+    per_task = {t: {"replay": rate(REPLAY_ROW, t), "id4d": rate(ID_ROW, t)} for t in tasks}
+    for v in per_task.values():
+        v["met"] = None if None in v.values() else v["id4d"] >= 0.9 * v["replay"]
+    means = {row: sum(rate(row, t) for t in tasks) / len(tasks) for row in (ID_ROW, ID2D_ROW, BC_ROW) if row in rows}
+    ordered = len(means) == 3 and means[ID_ROW] > means[ID2D_ROW] > means[BC_ROW]
+    lines = [f"target 4D ID >= 90 % of replay: met on {sum(bool(v['met']) for v in per_task.values())} of "
+             f"{len(tasks)} tasks" + "".join(f"; not on {t} ({v['id4d']:.2f} vs {v['replay']:.2f})"
+                                             for t, v in per_task.items() if v["met"] is False),
+             "mean success: " + ", ".join(f"{k} {v:.2f}" for k, v in means.items())
+             + f" -> ordering 4D ID > 2D ID > Image-BC {'holds' if ordered else 'does not hold'}"]
+    return {"per_task": per_task, "means": means, "ordering_holds": ordered, "lines": lines}
 
 
 if __name__ == "__main__":

@@ -108,7 +108,7 @@ def _oracles(task: str, cfg: EvalConfig, view: dict, used: set[int]):
 
 
 def _save(cfg: EvalConfig, name: str, task: str, e: int, r) -> None:
-    stem = f"{name.split(' ')[0]}_{task}_{e:03d}"
+    stem = f"{name.split(' ')[0].replace('/', '-')}_{task}_{e:03d}"
     if cfg.videos is not None:
         save_video(cfg.videos / f"{stem}.mp4", r.frames, fps=2.0)      # one frame per keyframe
     if cfg.rrd is not None:

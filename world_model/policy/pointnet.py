@@ -27,7 +27,7 @@ from torch import nn
 
 from .actions import OUT_DIM
 from .mlp import mlp
-from .states import CLOUD_CENTRE, CLOUD_SCALE, State, relative_noise, sample_cloud, sample_with_change
+from .states import CHANGED_SHARE, CLOUD_CENTRE, CLOUD_SCALE, State, relative_noise, sample_cloud, sample_with_change
 from .text import TEXT_DIM
 
 # size presets: points sampled per state, per-point MLP widths, MLP hidden width
@@ -62,13 +62,15 @@ class PointNetEncoder(nn.Module):
 
 class PointCloudID(nn.Module):
     needs_future = True
+    draws = 8              # point draws averaged per action when acting (run_folder.LoadedPolicy.act)
 
     def __init__(self, points: int = 1024, widths=(64, 128, 256), hidden: int = 256, noise: float = 0.2,
-                 head: str = "vote", change: bool = True):
+                 head: str = "vote", change: bool = True, refine_points: int | None = None):
         super().__init__()
         if head not in HEADS:
             raise ValueError(f"pointnet_id: head {head!r} unknown; known: {', '.join(HEADS)}")
         self.points, self.noise, self.head_kind, self.change = int(points), float(noise), head, bool(change)
+        self.refine_points = int(refine_points) if refine_points else 2 * self.points
         self.encoder = PointNetEncoder(tuple(widths), in_dim=7 if self.change else 6)
         joined = 3 * self.encoder.out_dim + TEXT_DIM
         self.head = mlp(joined, hidden, OUT_DIM)
@@ -76,7 +78,7 @@ class PointCloudID(nn.Module):
             self.context = nn.Linear(joined, hidden)
             self.vote = mlp(self.encoder.point_dim + hidden, hidden, 3 + 6 + 1, layers=3)
             self.local = PointNetEncoder(tuple(widths), in_dim=self.encoder.net[0].in_features)
-            self.refine = mlp(self.local.out_dim + hidden, hidden, 3 + 6)
+            self.refine = mlp(self.local.out_dim + hidden, hidden, 3 + 6 + 1)
         # the action codec's position normalisation (set by training, stored in the checkpoint): votes
         # are cloud coordinates, the loss and the codec want normalised positions
         self.register_buffer("position_mean", torch.zeros(3))
@@ -87,13 +89,16 @@ class PointCloudID(nn.Module):
         self.position_spread.copy_(torch.as_tensor(spread, dtype=torch.float32))
 
     def inputs(self, now: list[State], future: list[State], rng: np.random.Generator, train: bool) -> dict:
-        return {"now": self._clouds(now, future, rng, train), "future": self._clouds(future, now, rng, train)}
+        out = {"now": self._clouds(now, future, rng, train), "future": self._clouds(future, now, rng, train)}
+        if self.head_kind == "vote":        # the refinement's own, denser draw, half from what changed
+            out["near"] = self._clouds(future, now, rng, train, self.refine_points, share=0.5)
+        return out
 
-    def _clouds(self, states: list[State], others: list[State], rng, train: bool) -> torch.Tensor:
-        out = []
+    def _clouds(self, states: list[State], others: list[State], rng, train: bool, n: int | None = None,
+                share: float = CHANGED_SHARE) -> torch.Tensor:
+        out, n = [], n or self.points
         for s, other in zip(states, others):
-            pts = sample_with_change(s, other, self.points, rng) if self.change else \
-                sample_cloud(s.cloud(), self.points, rng)
+            pts = sample_with_change(s, other, n, rng, share) if self.change else sample_cloud(s.cloud(), n, rng)
             if train:
                 pts[:, :3] = relative_noise(pts[:, :3], self.noise, rng)
             out.append(pts)
@@ -110,15 +115,16 @@ class PointCloudID(nn.Module):
         w = torch.softmax(v[..., 9], dim=1)[..., None]                     # each point's say
         target = (w * (inputs["future"][..., :3] + v[..., :3])).sum(1)     # cloud coordinates
         rotation = (w * v[..., 3:9]).sum(1)
-        fine, turn = self._refine(inputs["future"], target, ctx[:, 0])
+        fine, turn, grip = self._refine(inputs["near"], target, ctx[:, 0])
         world = (target + fine) * float(CLOUD_SCALE) + torch.from_numpy(CLOUD_CENTRE)
         position = (world - self.position_mean) / self.position_spread
-        return torch.cat([position, rotation + turn, out[:, 9:]], dim=1)
+        return torch.cat([position, rotation + turn, out[:, 9:] + grip], dim=1)
 
     def _refine(self, points: torch.Tensor, coarse: torch.Tensor, ctx: torch.Tensor):
         """A second look around the vote (Frustum PointNets' centre refinement): the future points
         within LOCAL_RADIUS of it, in coordinates relative to it, through their own PointNet; the
-        residual position (within the radius) and a rotation correction. Relative coordinates make
+        residual position (within the radius), a rotation correction and a gripper-logit correction
+        (the fingers' opening is plain in these coordinates). Relative coordinates make
         the gripper's shape the same wherever it is, so a small residual is what is regressed."""
         rel = (points[..., :3] - coarse.detach()[:, None]) / LOCAL_RADIUS
         near = (rel.norm(dim=2, keepdim=True) < 1).float()                  # [B, N, 1]
@@ -127,4 +133,4 @@ class PointCloudID(nn.Module):
                             (f * near).sum(1) / near.sum(1).clamp(min=1)], dim=1)
         pooled = pooled * (near.sum(1) > 0).float()                         # nothing near: no correction
         r = self.refine(torch.cat([pooled, ctx], dim=1))
-        return torch.tanh(r[:, :3]) * LOCAL_RADIUS, r[:, 3:]
+        return torch.tanh(r[:, :3]) * LOCAL_RADIUS, r[:, 3:9], r[:, 9:]

@@ -49,6 +49,17 @@ def model_kwargs(cfg: dict) -> dict:
     return kwargs
 
 
+def policy_name(cfg: dict) -> str:
+    """The model's name as tables show it: the model, plus any option that changes what it is
+    (pointnet_id with the paper's pooled-feature head and no change feature: `pointnet_id/global`)."""
+    name = str(cfg.get("model"))
+    if name == "pointnet_id":
+        kwargs = model_kwargs(cfg)
+        name += "/global" if kwargs.get("head") == "global" else ""
+        name += "/no-change" if kwargs.get("change") is False else ""
+    return name
+
+
 def make_policy(cfg: dict) -> PolicyModel:
     """The model that cfg describes ({"model": "pointnet_id", "preset": "cpu", "points": 2048, ...})."""
     kwargs = model_kwargs(cfg)           # checks the names first

@@ -17,7 +17,7 @@ from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint, sav
 from dataengine.shards import atomic_write_bytes
 
 from .actions import ActionCodec
-from .protocol import PolicyModel, make_policy
+from .protocol import PolicyModel, make_policy, policy_name
 from .states import State
 from .text import InstructionEmbedder
 
@@ -31,7 +31,7 @@ def save_run(run: Path, step: int, model: torch.nn.Module, config: dict, history
 
 @dataclass
 class LoadedPolicy:
-    name: str                      # the model's name (pointnet_id, image_bc, image_id)
+    name: str                      # the model's name (pointnet_id, image_bc, image_id; protocol.policy_name)
     model: PolicyModel
     codec: ActionCodec
     config: dict
@@ -43,9 +43,13 @@ class LoadedPolicy:
 
     @torch.no_grad()
     def act(self, now: State, future: State | None, instruction: str, rng: np.random.Generator) -> np.ndarray:
-        """The 7-DoF action for one state (and the next keyframe's state, for the ID models)."""
-        inputs = self.model.inputs([now], [future] if future is not None else None, rng, train=False)
-        return self.codec.decode(self.model(inputs, self.embed([instruction])))[0]
+        """The 7-DoF action for one state (and the next keyframe's state, for the ID models). Models
+        that draw points (`draws` > 1) act on the mean of that many draws' outputs, so an action does
+        not hang on which few points of the gripper one draw happened to pick."""
+        k = int(getattr(self.model, "draws", 1))
+        inputs = self.model.inputs([now] * k, [future] * k if future is not None else None, rng, train=False)
+        out = self.model(inputs, self.embed([instruction] * k))
+        return self.codec.decode(out.mean(dim=0, keepdim=True))[0]
 
 
 def load_policy(run: Path, embed: InstructionEmbedder | None = None) -> LoadedPolicy:
@@ -64,5 +68,5 @@ def load_policy(run: Path, embed: InstructionEmbedder | None = None) -> LoadedPo
     except RuntimeError as exc:
         raise InputError(f"{folder}/model.safetensors does not fit its config: {exc}") from None
     model.eval()
-    return LoadedPolicy(config["policy"]["model"], model, ActionCodec(**config["codec"]), config,
+    return LoadedPolicy(policy_name(config["policy"]), model, ActionCodec(**config["codec"]), config,
                         embed or InstructionEmbedder())

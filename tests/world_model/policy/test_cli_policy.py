@@ -39,6 +39,9 @@ def test_bad_input_exits_2(pick_demos, tmp_path, capsys):
     assert "wrist" in capsys.readouterr().err
     assert main(["policy", "train", str(pick_demos), "--model", "image_bc", "--preset", "huge",
                  "--out", str(tmp_path / "r")]) == 2
+    assert main(["policy", "train", str(pick_demos), "--model", "image_bc", "--head", "global",
+                 "--out", str(tmp_path / "r")]) == 2
+    assert "pointnet_id only" in capsys.readouterr().err and not (tmp_path / "r").exists()
     assert main(["policy", "evaluate", str(tmp_path), "--episodes", "1"]) == 2
     assert "not a policy run folder" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:

@@ -71,7 +71,7 @@ def test_refinement_sees_the_gripper_relative_to_the_vote(pick_demos):
     pair = pairs_of(demos)[0]
     torch.manual_seed(0)
     m = PointCloudID(points=64, widths=(16, 32), hidden=32).eval()
-    pts = m.inputs([pair.now], [pair.future], np.random.default_rng(0), train=False)["future"]
+    pts = m.inputs([pair.now], [pair.future], np.random.default_rng(0), train=False)["near"]
     coarse, ctx = pts[:, 5, :3].clone(), torch.randn(1, 32)
     shift = torch.tensor([0.0, 0.08, 0.0])
     moved = pts.clone()
@@ -83,8 +83,8 @@ def test_refinement_sees_the_gripper_relative_to_the_vote(pick_demos):
         far[far_mask] += 10.0                                   # move what it should not see far away
         c = m._refine(far, coarse, ctx)
     for x, y in ((a, b), (a, c)):
-        torch.testing.assert_close(x[0], y[0], atol=1e-5, rtol=0)
-        torch.testing.assert_close(x[1], y[1], atol=1e-5, rtol=0)
+        for part_x, part_y in zip(x, y):
+            torch.testing.assert_close(part_x, part_y, atol=1e-5, rtol=0)
 
 
 def test_same_seed_same_weights_and_actions(pick_demos):
@@ -96,3 +96,12 @@ def test_same_seed_same_weights_and_actions(pick_demos):
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
     assert not all(torch.equal(sa[k], sc[k]) for k in sa)
     assert np.array_equal(_predict(*a[:3]), _predict(*b[:3]))
+
+
+def test_policy_names_tell_variants_apart():
+    from world_model.policy.protocol import policy_name
+
+    assert policy_name({"model": "pointnet_id", "preset": "tiny"}) == "pointnet_id"
+    assert policy_name({"model": "pointnet_id", "preset": "tiny", "head": "global", "change": False}) \
+        == "pointnet_id/global/no-change"
+    assert policy_name({"model": "image_bc", "preset": "tiny"}) == "image_bc"
