@@ -1,20 +1,22 @@
 """Policies on the PyBullet tasks, closed loop, in the paper's Table 4 layout (issue 17).
 
-    python benchmarks/policy.py [--tasks ...] [--demos 10] [--episodes 10] [--steps 3000] [--json PATH]
+    python benchmarks/policy.py [--tasks ...] [--demos 30] [--episodes 10] [--steps 4000] [--json PATH]
 
 Builds `--demos` expert demonstrations per task with the PyBullet source (front + overhead
-cameras, 64x64, every frame kept so keyframes are the expert's own), trains the three policies
-(`world-model policy train`: pointnet_id, image_id, image_bc) on all tasks together, and evaluates
+cameras, 64x64, every frame kept so keyframes are the expert's own), trains the policies
+(`world-model policy train`: pointnet_id, image_id, image_bc and the paper's ID as written,
+pointnet_id --head global --no-change) on all tasks together, and evaluates
 them closed loop (`world-model policy evaluate`) on `--episodes` unseen seeds per task, beside
 the replay of the expert's own keyframe actions in the same scenes (the executor's ceiling).
 The inverse dynamics models get oracle future keyframes (the expert's, not world-model
 predictions). Prints the table next to the paper's Table 4 and writes
-`{"policies": {name: {"tasks": {task: {"success_rate": .., "episodes": ..}}}}, "paper": ..., "config": ...}`.
+`{"policies": {name: {"tasks": {task: {"success_rate": .., "episodes": ..}}}}, "targets": ..., "paper": ...,
+"config": ...}`, `targets` saying per task whether the 4D ID reached 90 % of the replay.
 
-Sizing, measured on the 2-core machine while it was shared (load ~14): building ~7 s per demo,
-training the tiny preset 13-20 steps/s per model, evaluating ~12 s per episode (expert + 4
-rollouts). The defaults on all nine tasks (90 demos, 3 x 3000 steps, 90 episodes): about
-11 + 10 + 18 = 40 minutes, well inside 2 hours.
+Sizing, measured on the 2-core machine (partly shared): building ~2.3 s per demo with 2 workers,
+training the tiny preset 6.6 steps/s (pointnet_id) to ~25 steps/s (image models), evaluating ~7
+episodes per minute (expert + 5 rollouts). The defaults (nine tasks, 270 demos, 4 x 4000 steps, 90
+episodes): build 10.5 + training 18 + evaluation 14 = about 52 minutes, inside the issue's 2 hours.
 """
 
 from __future__ import annotations
@@ -59,9 +61,9 @@ def main(argv=None) -> int:
     default_tasks = [t for t in PAPER_TASKS if t in TASKS]
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--tasks", nargs="+", default=default_tasks, help="default: the paper's nine analogues")
-    ap.add_argument("--demos", type=int, default=10, help="expert demonstrations per task")
+    ap.add_argument("--demos", type=int, default=30, help="expert demonstrations per task")
     ap.add_argument("--episodes", type=int, default=10, help="evaluation episodes per task")
-    ap.add_argument("--steps", type=int, default=3000, help="training steps per model")
+    ap.add_argument("--steps", type=int, default=4000, help="training steps per model")
     ap.add_argument("--preset", default="tiny", help="tiny (256 points) | cpu (1024) | paper (8192)")
     ap.add_argument("--noise", type=float, default=0.02,
                     help="relative training noise (the paper's 20 %% is meant for predicted keyframes; with oracle "
