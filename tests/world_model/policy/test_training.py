@@ -105,3 +105,22 @@ def test_policy_names_tell_variants_apart():
     assert policy_name({"model": "pointnet_id", "preset": "tiny", "head": "global", "change": False}) \
         == "pointnet_id/global/no-change"
     assert policy_name({"model": "image_bc", "preset": "tiny"}) == "image_bc"
+
+
+def test_acting_averages_point_draws(pick_demos, tmp_path):
+    """A loaded point model acts on the mean of `draws` draws: the same rng gives the same action,
+    and more draws move the action towards the many-draw mean (less spread across rng seeds)."""
+    from world_model.policy.run_folder import load_policy, save_run
+
+    demos = load_demos(pick_demos, ["front"])
+    m, codec, pairs, hist = _train(demos, "pointnet_id", steps=30)
+    cfg = {"policy": {"model": "pointnet_id", "preset": "tiny", "noise": 0.0, "points": 128},
+           "codec": codec.to_dict(), "cameras": ["front"], "height": 32, "width": 32}
+    save_run(tmp_path / "run", 30, m, cfg, hist)
+    pol = load_policy(tmp_path / "run", EMBED)
+    p = pairs[1]
+    act = [pol.act(p.now, p.future, p.instruction, np.random.default_rng(s)) for s in range(4)]
+    assert np.array_equal(act[0], pol.act(p.now, p.future, p.instruction, np.random.default_rng(0)))
+    pol.model.draws = 1
+    single = [pol.act(p.now, p.future, p.instruction, np.random.default_rng(s)) for s in range(4)]
+    assert np.std(np.stack(act)[:, :3], axis=0).sum() < np.std(np.stack(single)[:, :3], axis=0).sum()
