@@ -39,11 +39,12 @@ from world_model.cli import main as world_model  # noqa: E402
 from world_model.policy.evaluate import REPLAY as REPLAY_ROW  # noqa: E402
 from world_model.policy.table4 import PAPER_TABLE4, PAPER_TASKS, format_table  # noqa: E402
 
-# run folder name -> extra `policy train` arguments; pointnet_id/global is the paper's own ID (the
-# pooled-feature head, no change feature), trained and evaluated beside ours as the ablation
+# run folder name -> extra `policy train` arguments; pointnet_id_global is the paper's own ID as written
+# (the pooled-feature head, no change feature, the gripper bit from the points alone), trained and
+# evaluated beside ours as the ablation
 MODELS = {"pointnet_id": ["--model", "pointnet_id"], "image_id": ["--model", "image_id"],
           "image_bc": ["--model", "image_bc"],
-          "pointnet_id_global": ["--model", "pointnet_id", "--head", "global", "--no-change"]}
+          "pointnet_id_global": ["--model", "pointnet_id", "--head", "global", "--no-change", "--no-proprio"]}
 ID_ROW, ID2D_ROW, BC_ROW = "pointnet_id (oracle keyframes)", "image_id (oracle keyframes)", "image_bc"
 PAPER_ROW = {ID_ROW: "4DWM (Ours)", ID2D_ROW: "UniPi*", BC_ROW: "Image-BC"}
 

@@ -2,6 +2,7 @@
 and the action stored at each keyframe, read through `open_dataset` (`keyframes_only=True`, plus
 the first frame with `clip_len=1`). One sample per camera: cameras are joined by episode id.
 
+Each state keeps the robot's proprioception at its frame (the samples' `state`), where stored.
 A training pair i is (state at keyframe i, state at keyframe i+1, instruction, action at keyframe
 i). The dataset's action at a frame is the waypoint the expert's segment in force ends at, so the
 action at keyframe i is keyframe i+1's commanded pose and gripper (docs/envs.md): executing the
@@ -76,6 +77,8 @@ def _demo(eid: str, keyed: dict, first: dict) -> Demo:
 
 
 def _state(items: dict, t: int) -> State:
+    ref = next(iter(items.values()))
+    robot = ref["state"][t].numpy().astype(np.float32) if "state" in ref else None
     return State({c: View(rgb=it["rgb"][t].numpy().transpose(1, 2, 0), depth=it["depth"][t, 0].numpy(),
                           K=it["K"].numpy(), T_world_cam=it["T_world_cam"][t].numpy())
-                  for c, it in items.items()})
+                  for c, it in items.items()}, robot=robot)

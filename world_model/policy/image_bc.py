@@ -1,6 +1,7 @@
 """Image-BC (Jang et al. 2022, the paper's first baseline): behaviour cloning from one camera's
 RGB image and the instruction to the 7-DoF action; no future state. Training adds the paper's
-relative Gaussian noise to the image."""
+relative Gaussian noise to the image. With `proprio` (the default) the gripper bit is toggle-or-keep
+of the robot's current gripper state (actions.toggled_gripper), as for the inverse dynamics models."""
 
 from __future__ import annotations
 
@@ -8,10 +9,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from .actions import OUT_DIM
+from .actions import OUT_DIM, toggled_gripper
 from .image_encoder import ConvEncoder
 from .mlp import mlp
-from .states import State, relative_noise
+from .states import State, gripper_closed_now, relative_noise
 from .text import TEXT_DIM
 
 PRESETS = {
@@ -30,14 +31,20 @@ class ImageBC(nn.Module):
     needs_future = False
 
     def __init__(self, camera: str = "front", channels=(32, 64, 128, 128), features: int = 256,
-                 hidden: int = 256, noise: float = 0.2):
+                 hidden: int = 256, noise: float = 0.2, proprio: bool = True):
         super().__init__()
-        self.camera, self.noise = camera, float(noise)
+        self.camera, self.noise, self.proprio = camera, float(noise), bool(proprio)
         self.encoder = ConvEncoder(3, tuple(channels), features)
         self.head = mlp(features + TEXT_DIM, hidden, OUT_DIM)
 
     def inputs(self, now: list[State], future, rng: np.random.Generator, train: bool) -> dict:
-        return {"now": images(now, self.camera, rng, self.noise if train else 0.0)}
+        out = {"now": images(now, self.camera, rng, self.noise if train else 0.0)}
+        if self.proprio:          # the gripper as toggle-or-keep of the robot's current one (actions.py)
+            out["closed_now"] = torch.from_numpy(gripper_closed_now(now))
+        return out
 
     def forward(self, inputs: dict, text: torch.Tensor) -> torch.Tensor:
-        return self.head(torch.cat([self.encoder(inputs["now"]), text], dim=1))
+        out = self.head(torch.cat([self.encoder(inputs["now"]), text], dim=1))
+        if not self.proprio:
+            return out
+        return torch.cat([out[:, :9], toggled_gripper(out[:, 9:], inputs["closed_now"])], dim=1)

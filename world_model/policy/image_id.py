@@ -1,7 +1,9 @@
 """The 2D inverse dynamics model of UniPi (Du et al. 2024; the paper's UniPi* baseline): the action
 from the current and the next keyframe's RGB image of one camera and the instruction,
 a_i = ID(rgb_i, rgb_{i+1}, instruction). The two frames are stacked as 6 channels, so the
-convolutions see the change between them. Training adds relative Gaussian noise to both images."""
+convolutions see the change between them. Training adds relative Gaussian noise to both images.
+With `proprio` (the default) the gripper bit is toggle-or-keep of the robot's current gripper state
+(actions.toggled_gripper), as for the point model."""
 
 from __future__ import annotations
 
@@ -9,11 +11,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from .actions import OUT_DIM
+from .actions import OUT_DIM, toggled_gripper
 from .image_bc import PRESETS, images
 from .image_encoder import ConvEncoder
 from .mlp import mlp
-from .states import State
+from .states import State, gripper_closed_now
 from .text import TEXT_DIM
 
 __all__ = ["ImageID", "PRESETS"]
@@ -23,16 +25,22 @@ class ImageID(nn.Module):
     needs_future = True
 
     def __init__(self, camera: str = "front", channels=(32, 64, 128, 128), features: int = 256,
-                 hidden: int = 256, noise: float = 0.2):
+                 hidden: int = 256, noise: float = 0.2, proprio: bool = True):
         super().__init__()
-        self.camera, self.noise = camera, float(noise)
+        self.camera, self.noise, self.proprio = camera, float(noise), bool(proprio)
         self.encoder = ConvEncoder(6, tuple(channels), features)
         self.head = mlp(features + TEXT_DIM, hidden, OUT_DIM)
 
     def inputs(self, now: list[State], future: list[State], rng: np.random.Generator, train: bool) -> dict:
         noise = self.noise if train else 0.0
-        return {"pair": torch.cat([images(now, self.camera, rng, noise),
-                                   images(future, self.camera, rng, noise)], dim=1)}
+        out = {"pair": torch.cat([images(now, self.camera, rng, noise),
+                                  images(future, self.camera, rng, noise)], dim=1)}
+        if self.proprio:          # the gripper as toggle-or-keep of the robot's current one (actions.py)
+            out["closed_now"] = torch.from_numpy(gripper_closed_now(now))
+        return out
 
     def forward(self, inputs: dict, text: torch.Tensor) -> torch.Tensor:
-        return self.head(torch.cat([self.encoder(inputs["pair"]), text], dim=1))
+        out = self.head(torch.cat([self.encoder(inputs["pair"]), text], dim=1))
+        if not self.proprio:
+            return out
+        return torch.cat([out[:, :9], toggled_gripper(out[:, 9:], inputs["closed_now"])], dim=1)

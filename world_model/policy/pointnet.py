@@ -16,7 +16,11 @@ Two additions to the paper's model, both switchable for ablations:
   coordinates relative to it (Frustum PointNets' centre refinement), rather than regressed from the
   pooled feature (`head="global"`, the paper's). The target is where the gripper is in s_{i+1}: read
   off the points there, the position error on held-out pairs fell from 45-69 mm (pooled) to 9 mm
-  (docs/policy.md). The gripper bit stays global.
+  (docs/policy.md).
+- `proprio`: the gripper bit is predicted as "toggle or keep" the robot's current gripper state (its
+  proprioception in s_i; actions.toggled_gripper), helped by how much of each cloud changed (with
+  `change`). Read from the finger opening in s_{i+1} instead, it was the bit most often wrong in
+  closed loop (the grasp keyframe).
 """
 
 from __future__ import annotations
@@ -25,9 +29,18 @@ import numpy as np
 import torch
 from torch import nn
 
-from .actions import OUT_DIM
+from .actions import OUT_DIM, toggled_gripper
 from .mlp import mlp
-from .states import CHANGED_SHARE, CLOUD_CENTRE, CLOUD_SCALE, State, relative_noise, sample_cloud, sample_with_change
+from .states import (
+    CHANGED_SHARE,
+    CLOUD_CENTRE,
+    CLOUD_SCALE,
+    State,
+    gripper_closed_now,
+    relative_noise,
+    sample_cloud,
+    sample_with_change,
+)
 from .text import TEXT_DIM
 
 # size presets: points sampled per state, per-point MLP widths, MLP hidden width
@@ -38,6 +51,13 @@ PRESETS = {
 }
 HEADS = ("vote", "global")
 LOCAL_RADIUS = 0.25      # network units (15 cm): the refinement's view around the vote, the hand and fingers
+
+
+def moved_share(state: State, other: State) -> float:
+    """The square root of the share of `state`'s cloud that changed against `other` (change_feature
+    >= 0.5): about 0.2-0.3 when the arm moved, under 0.1 when only the fingers did (a gripper toggle)."""
+    change = state.change_against(other)
+    return float(np.sqrt((change >= 0.5).mean())) if len(change) else 1.0
 
 
 class PointNetEncoder(nn.Module):
@@ -65,14 +85,15 @@ class PointCloudID(nn.Module):
     draws = 8              # point draws averaged per action when acting (run_folder.LoadedPolicy.act)
 
     def __init__(self, points: int = 1024, widths=(64, 128, 256), hidden: int = 256, noise: float = 0.2,
-                 head: str = "vote", change: bool = True, refine_points: int | None = None):
+                 head: str = "vote", change: bool = True, proprio: bool = True, refine_points: int | None = None):
         super().__init__()
         if head not in HEADS:
             raise ValueError(f"pointnet_id: head {head!r} unknown; known: {', '.join(HEADS)}")
         self.points, self.noise, self.head_kind, self.change = int(points), float(noise), head, bool(change)
+        self.proprio = bool(proprio)
         self.refine_points = int(refine_points) if refine_points else 2 * self.points
         self.encoder = PointNetEncoder(tuple(widths), in_dim=7 if self.change else 6)
-        joined = 3 * self.encoder.out_dim + TEXT_DIM
+        joined = 3 * self.encoder.out_dim + TEXT_DIM + (2 if self.change else 0)
         self.head = mlp(joined, hidden, OUT_DIM)
         if head == "vote":
             self.context = nn.Linear(joined, hidden)
@@ -90,6 +111,10 @@ class PointCloudID(nn.Module):
 
     def inputs(self, now: list[State], future: list[State], rng: np.random.Generator, train: bool) -> dict:
         out = {"now": self._clouds(now, future, rng, train), "future": self._clouds(future, now, rng, train)}
+        if self.change:
+            out["moved"] = torch.tensor([[moved_share(a, b), moved_share(b, a)] for a, b in zip(now, future)])
+        if self.proprio:
+            out["closed_now"] = torch.from_numpy(gripper_closed_now(now))
         if self.head_kind == "vote":        # the refinement's own, denser draw, half from what changed
             out["near"] = self._clouds(future, now, rng, train, self.refine_points, share=0.5)
         return out
@@ -106,10 +131,10 @@ class PointCloudID(nn.Module):
 
     def forward(self, inputs: dict, text: torch.Tensor) -> torch.Tensor:
         (_, a), (fb, b) = self.encoder(inputs["now"]), self.encoder(inputs["future"])
-        joined = torch.cat([a, b, b - a, text], dim=1)
+        joined = torch.cat([a, b, b - a, text] + ([inputs["moved"]] if self.change else []), dim=1)
         out = self.head(joined)
         if self.head_kind == "global":
-            return out
+            return torch.cat([out[:, :9], self._gripper(out[:, 9:], inputs)], dim=1)
         ctx = torch.relu(self.context(joined))[:, None].expand(-1, fb.shape[1], -1)
         v = self.vote(torch.cat([fb, ctx], dim=2))                         # [B, N, 10]
         w = torch.softmax(v[..., 9], dim=1)[..., None]                     # each point's say
@@ -118,7 +143,10 @@ class PointCloudID(nn.Module):
         fine, turn, grip = self._refine(inputs["near"], target, ctx[:, 0])
         world = (target + fine) * float(CLOUD_SCALE) + torch.from_numpy(CLOUD_CENTRE)
         position = (world - self.position_mean) / self.position_spread
-        return torch.cat([position, rotation + turn, out[:, 9:] + grip], dim=1)
+        return torch.cat([position, rotation + turn, self._gripper(out[:, 9:] + grip, inputs)], dim=1)
+
+    def _gripper(self, logit: torch.Tensor, inputs: dict) -> torch.Tensor:
+        return toggled_gripper(logit, inputs["closed_now"]) if self.proprio else logit
 
     def _refine(self, points: torch.Tensor, coarse: torch.Tensor, ctx: torch.Tensor):
         """A second look around the vote (Frustum PointNets' centre refinement): the future points

@@ -41,6 +41,9 @@ class View:
 @dataclass
 class State:
     views: dict[str, View]   # camera name -> view, in the run's camera order
+    # the robot's proprioception at this moment (the dataset's / environment's `state`: 7 arm joints,
+    # 2 finger joints, gripper_closed last); None where unknown: a predicted (or oracle) future keyframe
+    robot: np.ndarray | None = None
     _cloud: np.ndarray | None = None
     _tree: object | None = None
     _changes: dict = field(default_factory=dict)
@@ -84,13 +87,28 @@ class State:
         return np.ascontiguousarray(self.views[camera].rgb.transpose(2, 0, 1), np.float32) / 255.0
 
 
+def gripper_closed_now(states: list[State]) -> np.ndarray:
+    """[B, 1] float32: 1 where the robot's gripper is closed in each state (its proprioception's last
+    entry); InputError for a state without proprioception (a model that reads it needs it)."""
+    from dataengine.errors import InputError
+
+    out = []
+    for i, s in enumerate(states):
+        if s.robot is None or len(s.robot) == 0:
+            raise InputError(f"state {i} of the batch has no robot state (proprioception): the dataset "
+                             "or observation must carry `state`, or train the model without it (--no-proprio)")
+        out.append(float(s.robot[-1] > 0.5))
+    return np.asarray(out, np.float32)[:, None]
+
+
 def state_from_observation(obs: dict, cameras: list[str]) -> State:
-    """A state from a `dataengine/<task>-v0` observation (its per-camera views)."""
+    """A state from a `dataengine/<task>-v0` observation (its per-camera views and robot state)."""
     missing = [c for c in cameras if c not in obs["cameras"]]
     if missing:
         raise ValueError(f"the environment observes {sorted(obs['cameras'])}, the policy needs {missing}")
     return State({c: View(obs["cameras"][c]["rgb"], obs["cameras"][c]["depth"], obs["cameras"][c]["K"],
-                          obs["cameras"][c]["T_world_cam"]) for c in cameras})
+                          obs["cameras"][c]["T_world_cam"]) for c in cameras},
+                 robot=np.asarray(obs["state"], np.float32) if "state" in obs else None)
 
 
 def sample_cloud(cloud: np.ndarray, n: int, rng: np.random.Generator, above: float = 0.5) -> np.ndarray:

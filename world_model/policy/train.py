@@ -35,6 +35,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "global (the paper's MLP on the pooled features)")
     p.add_argument("--no-change", dest="change", action="store_false", default=None,
                    help="pointnet_id: leave out the per-point distance to the other state's cloud")
+    p.add_argument("--no-proprio", dest="proprio", action="store_false", default=None,
+                   help="predict the gripper bit from the images or points alone, not as toggle-or-keep of "
+                        "the robot's current gripper state (the paper's models as written)")
     p.add_argument("--noise", type=float, default=0.2, help="relative Gaussian noise in training (the paper's 20 %%)")
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--lr", type=float, default=1e-3)
@@ -48,7 +51,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def policy_config(args) -> dict:
     cfg = {"model": args.model, "preset": args.preset, "noise": args.noise, "points": args.points,
-           "camera": args.cameras[0], "head": args.head, "change": args.change}
+           "camera": args.cameras[0], "head": args.head, "change": args.change,
+           "proprio": args.proprio}
     if args.model != "pointnet_id" and (args.head is not None or args.change is not None):
         raise InputError("--head and --no-change apply to --model pointnet_id only")
     model_kwargs(cfg)                                    # a bad preset fails before anything is read

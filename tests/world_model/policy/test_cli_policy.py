@@ -47,3 +47,13 @@ def test_bad_input_exits_2(pick_demos, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["policy", "train", str(pick_demos), "--model", "resnet", "--out", str(tmp_path / "r")])
     assert exc.value.code == 2
+
+
+def test_no_proprio_is_stored_and_named(pick_demos, tmp_path):
+    from world_model.policy.run_folder import load_policy
+
+    run = tmp_path / "bc"
+    assert main(["policy", "train", str(pick_demos), "--model", "image_bc", "--preset", "tiny", "--out", str(run),
+                 "--max-steps", "2", "--cameras", "front", "--no-proprio", "--quiet"]) == 0
+    assert json.loads((run / "config.json").read_text())["policy"]["proprio"] is False
+    assert load_policy(run).name == "image_bc/no-proprio"

@@ -63,3 +63,35 @@ def test_unknown_head_is_refused():
 
     with pytest.raises(ValueError, match="head 'mean' unknown"):
         PointCloudID(points=8, head="mean")
+
+
+def test_gripper_state_comes_from_proprioception():
+    from dataengine.errors import InputError
+    from world_model.policy.states import gripper_closed_now
+
+    open_, closed = State({}, robot=np.r_[np.zeros(9), 0.0]), State({}, robot=np.r_[np.zeros(9), 1.0])
+    np.testing.assert_array_equal(gripper_closed_now([open_, closed, closed]), [[0.0], [1.0], [1.0]])
+    with pytest.raises(InputError, match="state 1 of the batch has no robot state"):
+        gripper_closed_now([open_, _state([[0.0, 0.0, 0.1]])])
+
+
+def test_toggled_gripper_flips_with_the_current_state():
+    import torch
+
+    from world_model.policy.actions import toggled_gripper
+
+    toggle = torch.tensor([[2.0], [2.0], [-3.0], [-3.0]])      # toggle, toggle, keep, keep
+    closed = torch.tensor([[0.0], [1.0], [0.0], [1.0]])
+    # open + toggle -> closed (logit +2); closed + toggle -> open (-2); keep: open stays open (-3),
+    # closed stays closed (+3)
+    assert toggled_gripper(toggle, closed).flatten().tolist() == [2.0, -2.0, -3.0, 3.0]
+
+
+def test_moved_share_hand_computed():
+    from world_model.policy.pointnet import moved_share
+
+    table = np.c_[np.linspace(-0.5, 0.5, 84), np.zeros(84), np.zeros(84)]
+    hand = np.c_[np.zeros(16), np.full(16, 0.3), np.linspace(0.2, 0.3, 16)]
+    now, before = _state(np.concatenate([table, hand])), _state(np.concatenate([table, hand - [0, 0.6, 0]]))
+    assert moved_share(now, before) == pytest.approx(np.sqrt(16 / 100))   # 16 of 100 points moved in
+    assert moved_share(now, now) == 0.0

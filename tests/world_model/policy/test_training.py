@@ -105,6 +105,30 @@ def test_policy_names_tell_variants_apart():
     assert policy_name({"model": "pointnet_id", "preset": "tiny", "head": "global", "change": False}) \
         == "pointnet_id/global/no-change"
     assert policy_name({"model": "image_bc", "preset": "tiny"}) == "image_bc"
+    assert policy_name({"model": "pointnet_id", "preset": "tiny", "head": "global", "change": False,
+                        "proprio": False}) == "pointnet_id/global/no-change/no-proprio"
+    assert policy_name({"model": "image_id", "preset": "tiny", "proprio": False}) == "image_id/no-proprio"
+
+
+@pytest.mark.parametrize("model", ["pointnet_id", "image_id", "image_bc"])
+def test_gripper_is_toggle_or_keep_of_the_robots_own(pick_demos, model):
+    """Demo states carry the robot's proprioception; with `proprio` the gripper logit flips sign
+    with the current gripper state and nothing else changes; without it the state is not read."""
+    demos = load_demos(pick_demos, ["front"])
+    assert all(s.robot is not None and s.robot.shape == (10,) for d in demos for s in d.states)
+    assert {float(s.robot[-1]) for d in demos for s in d.states} == {0.0, 1.0}
+    p = pairs_of(demos)[0]
+    flipped = type(p.now)(p.now.views, robot=p.now.robot.copy())
+    flipped.robot[-1] = 1.0 - flipped.robot[-1]
+    for proprio in (True, False):
+        torch.manual_seed(0)
+        m = make_policy({"model": model, "preset": "tiny", "points": 64, "proprio": proprio}).eval()
+        outs = []
+        for now in (p.now, flipped):
+            with torch.no_grad():
+                outs.append(m(m.inputs([now], [p.future], np.random.default_rng(0), False), EMBED([p.instruction])))
+        torch.testing.assert_close(outs[0][:, :9], outs[1][:, :9])
+        torch.testing.assert_close(outs[0][:, 9], -outs[1][:, 9] if proprio else outs[1][:, 9])
 
 
 def test_acting_averages_point_draws(pick_demos, tmp_path):
