@@ -2,7 +2,8 @@
 and the action stored at each keyframe, read through `open_dataset` (`keyframes_only=True`, plus
 the first frame with `clip_len=1`). One sample per camera: cameras are joined by episode id.
 
-Each state keeps the robot's proprioception at its frame (the samples' `state`), where stored.
+Each state keeps the robot's proprioception at its frame (the samples' `state`), where stored, with
+the gripper flag the robot arrived with (`_arrived_gripper` says why).
 A training pair i is (state at keyframe i, state at keyframe i+1, instruction, action at keyframe
 i). The dataset's action at a frame is the waypoint the expert's segment in force ends at, so the
 action at keyframe i is keyframe i+1's commanded pose and gripper (docs/envs.md): executing the
@@ -71,9 +72,22 @@ def _demo(eid: str, keyed: dict, first: dict) -> Demo:
     actions = actions[:-1]         # the last keyframe's action leads nowhere
     if len(actions) == 0:
         raise InputError(f"{ref['key']}: one keyframe only (a policy needs at least two states)")
+    _arrived_gripper(states, actions)
     extra = meta.get("extra", {})
     return Demo(eid, str(extra.get("task", "")), str(ref["instruction"]), extra.get("attempt_seed"),
                 states, actions, ([0] if frames[0] != 0 else []) + frames)
+
+
+def _arrived_gripper(states: list[State], actions: np.ndarray) -> None:
+    """Set each keyframe state's gripper flag to the one the robot arrived there with (the previous
+    action's), in place. A keyframe is the first frame *after* a segment ends, by when the expert
+    has already commanded the next segment: at the grasp keyframe the recorded flag says closed while
+    the fingers are still open. The environment's observation after `step(action)` is taken at the
+    segment's end and reports the action's flag; this makes the demos say the same."""
+    for i in range(1, len(states)):
+        if states[i].robot is not None:
+            states[i].robot = states[i].robot.copy()
+            states[i].robot[-1] = float(actions[i - 1][6] > 0.5)
 
 
 def _state(items: dict, t: int) -> State:

@@ -148,3 +148,23 @@ def test_acting_averages_point_draws(pick_demos, tmp_path):
     pol.model.draws = 1
     single = [pol.act(p.now, p.future, p.instruction, np.random.default_rng(s)) for s in range(4)]
     assert np.std(np.stack(act)[:, :3], axis=0).sum() < np.std(np.stack(single)[:, :3], axis=0).sum()
+
+
+def test_demo_gripper_flags_match_the_environment(pick_demos):
+    """What a policy reads of the gripper in training is what the environment reports in closed loop:
+    replaying a demo's actions, the observation after each step has the flag of the next demo state."""
+    import gymnasium as gym
+
+    import dataengine.envs  # noqa: F401 (registers the environments)
+    from world_model.policy.states import state_from_observation
+
+    demo = load_demos(pick_demos, ["front"])[0]
+    env = gym.make("dataengine/pick_and_place-v0", cameras=("front",), height=32, width=32,
+                   control="keyframe", max_steps=50)
+    obs, _ = env.reset(seed=demo.attempt_seed)
+    seen = [float(state_from_observation(obs, ["front"]).robot[-1])]
+    for a in demo.actions:
+        obs, *_ = env.step(a)
+        seen.append(float(state_from_observation(obs, ["front"]).robot[-1]))
+    assert seen == [float(s.robot[-1]) for s in demo.states]
+    assert 0.0 in seen and 1.0 in seen
