@@ -5,7 +5,7 @@
 Builds `--demos` expert demonstrations per task with the PyBullet source (front + overhead
 cameras, 64x64, every frame kept so keyframes are the expert's own), trains the policies
 (`world-model policy train`: pointnet_id, image_id, image_bc and the paper's ID as written,
-pointnet_id --head global --no-change) on all tasks together, and evaluates
+pointnet_id --head global --no-change --no-proprio) on all tasks together, and evaluates
 them closed loop (`world-model policy evaluate`) on `--episodes` unseen seeds per task, beside
 the replay of the expert's own keyframe actions in the same scenes (the executor's ceiling).
 The inverse dynamics models get oracle future keyframes (the expert's, not world-model
@@ -64,7 +64,7 @@ def main(argv=None) -> int:
     ap.add_argument("--tasks", nargs="+", default=default_tasks, help="default: the paper's nine analogues")
     ap.add_argument("--demos", type=int, default=30, help="expert demonstrations per task")
     ap.add_argument("--episodes", type=int, default=10, help="evaluation episodes per task")
-    ap.add_argument("--steps", type=int, default=4000, help="training steps per model")
+    ap.add_argument("--steps", type=int, default=8000, help="training steps per model")
     ap.add_argument("--preset", default="tiny", help="tiny (256 points) | cpu (1024) | paper (8192)")
     ap.add_argument("--noise", type=float, default=0.02,
                     help="relative training noise (the paper's 20 %% is meant for predicted keyframes; with oracle "

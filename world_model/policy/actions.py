@@ -50,15 +50,6 @@ class ActionCodec:
         return np.concatenate([pos, rotvec, grip], axis=1).astype(np.float32)
 
 
-def toggled_gripper(toggle: torch.Tensor, closed_now: torch.Tensor) -> torch.Tensor:
-    """The gripper logit from a toggle logit and the robot's current gripper state [B, 1] (1 = closed):
-    P(closed next) = P(toggle) when open now, 1 - P(toggle) when closed. The experts change the
-    gripper only in place (a keyframe where the hand stays put and the fingers move), so "toggle or
-    keep" is read off how little changed between the two states, the same whether it closes or
-    opens; the absolute finger opening is a few pixels at 64 x 64 and was the bit most often wrong."""
-    return (1.0 - 2.0 * closed_now) * toggle
-
-
 def action_loss(out: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, dict]:
     """Position and rotation MSE plus the gripper's binary cross-entropy; parts for logging."""
     pos = F.mse_loss(out[:, :3], target[:, :3])

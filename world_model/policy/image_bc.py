@@ -1,7 +1,7 @@
 """Image-BC (Jang et al. 2022, the paper's first baseline): behaviour cloning from one camera's
 RGB image and the instruction to the 7-DoF action; no future state. Training adds the paper's
-relative Gaussian noise to the image. With `proprio` (the default) the gripper bit is toggle-or-keep
-of the robot's current gripper state (actions.toggled_gripper), as for the inverse dynamics models."""
+relative Gaussian noise to the image. With `proprio` (the default) the robot's current gripper state
+joins the image features, as for the inverse dynamics models."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .actions import OUT_DIM, toggled_gripper
+from .actions import OUT_DIM
 from .image_encoder import ConvEncoder
 from .mlp import mlp
 from .states import State, gripper_closed_now, relative_noise
@@ -35,16 +35,14 @@ class ImageBC(nn.Module):
         super().__init__()
         self.camera, self.noise, self.proprio = camera, float(noise), bool(proprio)
         self.encoder = ConvEncoder(3, tuple(channels), features)
-        self.head = mlp(features + TEXT_DIM, hidden, OUT_DIM)
+        self.head = mlp(features + TEXT_DIM + (1 if self.proprio else 0), hidden, OUT_DIM)
 
     def inputs(self, now: list[State], future, rng: np.random.Generator, train: bool) -> dict:
         out = {"now": images(now, self.camera, rng, self.noise if train else 0.0)}
-        if self.proprio:          # the gripper as toggle-or-keep of the robot's current one (actions.py)
+        if self.proprio:          # the robot's gripper state joins the features
             out["closed_now"] = torch.from_numpy(gripper_closed_now(now))
         return out
 
     def forward(self, inputs: dict, text: torch.Tensor) -> torch.Tensor:
-        out = self.head(torch.cat([self.encoder(inputs["now"]), text], dim=1))
-        if not self.proprio:
-            return out
-        return torch.cat([out[:, :9], toggled_gripper(out[:, 9:], inputs["closed_now"])], dim=1)
+        extra = [inputs["closed_now"]] if self.proprio else []
+        return self.head(torch.cat([self.encoder(inputs["now"]), text] + extra, dim=1))

@@ -2,8 +2,8 @@
 from the current and the next keyframe's RGB image of one camera and the instruction,
 a_i = ID(rgb_i, rgb_{i+1}, instruction). The two frames are stacked as 6 channels, so the
 convolutions see the change between them. Training adds relative Gaussian noise to both images.
-With `proprio` (the default) the gripper bit is toggle-or-keep of the robot's current gripper state
-(actions.toggled_gripper), as for the point model."""
+With `proprio` (the default) the robot's current gripper state joins the features, as for the point
+model."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .actions import OUT_DIM, toggled_gripper
+from .actions import OUT_DIM
 from .image_bc import PRESETS, images
 from .image_encoder import ConvEncoder
 from .mlp import mlp
@@ -29,18 +29,16 @@ class ImageID(nn.Module):
         super().__init__()
         self.camera, self.noise, self.proprio = camera, float(noise), bool(proprio)
         self.encoder = ConvEncoder(6, tuple(channels), features)
-        self.head = mlp(features + TEXT_DIM, hidden, OUT_DIM)
+        self.head = mlp(features + TEXT_DIM + (1 if self.proprio else 0), hidden, OUT_DIM)
 
     def inputs(self, now: list[State], future: list[State], rng: np.random.Generator, train: bool) -> dict:
         noise = self.noise if train else 0.0
         out = {"pair": torch.cat([images(now, self.camera, rng, noise),
                                   images(future, self.camera, rng, noise)], dim=1)}
-        if self.proprio:          # the gripper as toggle-or-keep of the robot's current one (actions.py)
+        if self.proprio:          # the robot's gripper state joins the features
             out["closed_now"] = torch.from_numpy(gripper_closed_now(now))
         return out
 
     def forward(self, inputs: dict, text: torch.Tensor) -> torch.Tensor:
-        out = self.head(torch.cat([self.encoder(inputs["pair"]), text], dim=1))
-        if not self.proprio:
-            return out
-        return torch.cat([out[:, :9], toggled_gripper(out[:, 9:], inputs["closed_now"])], dim=1)
+        extra = [inputs["closed_now"]] if self.proprio else []
+        return self.head(torch.cat([self.encoder(inputs["pair"]), text] + extra, dim=1))

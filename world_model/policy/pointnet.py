@@ -17,10 +17,10 @@ Two additions to the paper's model, both switchable for ablations:
   pooled feature (`head="global"`, the paper's). The target is where the gripper is in s_{i+1}: read
   off the points there, the position error on held-out pairs fell from 45-69 mm (pooled) to 9 mm
   (docs/policy.md).
-- `proprio`: the gripper bit is predicted as "toggle or keep" the robot's current gripper state (its
-  proprioception in s_i; actions.toggled_gripper), helped by how much of each cloud changed (with
-  `change`). Read from the finger opening in s_{i+1} instead, it was the bit most often wrong in
-  closed loop (the grasp keyframe).
+- `proprio`: the robot's gripper state in s_i (its proprioception) joins the features, and with
+  `change` so does the share of each cloud that changed (the experts open and close in place: a
+  toggle is a keyframe where only the fingers move). Read from the finger opening in s_{i+1} alone,
+  the gripper bit was the one most often wrong in closed loop (at the grasp keyframe).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .actions import OUT_DIM, toggled_gripper
+from .actions import OUT_DIM
 from .mlp import mlp
 from .states import (
     CHANGED_SHARE,
@@ -93,7 +93,7 @@ class PointCloudID(nn.Module):
         self.proprio = bool(proprio)
         self.refine_points = int(refine_points) if refine_points else 2 * self.points
         self.encoder = PointNetEncoder(tuple(widths), in_dim=7 if self.change else 6)
-        joined = 3 * self.encoder.out_dim + TEXT_DIM + (2 if self.change else 0)
+        joined = 3 * self.encoder.out_dim + TEXT_DIM + (2 if self.change else 0) + (1 if self.proprio else 0)
         self.head = mlp(joined, hidden, OUT_DIM)
         if head == "vote":
             self.context = nn.Linear(joined, hidden)
@@ -131,10 +131,11 @@ class PointCloudID(nn.Module):
 
     def forward(self, inputs: dict, text: torch.Tensor) -> torch.Tensor:
         (_, a), (fb, b) = self.encoder(inputs["now"]), self.encoder(inputs["future"])
-        joined = torch.cat([a, b, b - a, text] + ([inputs["moved"]] if self.change else []), dim=1)
+        joined = torch.cat([a, b, b - a, text] + ([inputs["moved"]] if self.change else [])
+                           + ([inputs["closed_now"]] if self.proprio else []), dim=1)
         out = self.head(joined)
         if self.head_kind == "global":
-            return torch.cat([out[:, :9], self._gripper(out[:, 9:], inputs)], dim=1)
+            return out
         ctx = torch.relu(self.context(joined))[:, None].expand(-1, fb.shape[1], -1)
         v = self.vote(torch.cat([fb, ctx], dim=2))                         # [B, N, 10]
         w = torch.softmax(v[..., 9], dim=1)[..., None]                     # each point's say
@@ -143,10 +144,7 @@ class PointCloudID(nn.Module):
         fine, turn, grip = self._refine(inputs["near"], target, ctx[:, 0])
         world = (target + fine) * float(CLOUD_SCALE) + torch.from_numpy(CLOUD_CENTRE)
         position = (world - self.position_mean) / self.position_spread
-        return torch.cat([position, rotation + turn, self._gripper(out[:, 9:] + grip, inputs)], dim=1)
-
-    def _gripper(self, logit: torch.Tensor, inputs: dict) -> torch.Tensor:
-        return toggled_gripper(logit, inputs["closed_now"]) if self.proprio else logit
+        return torch.cat([position, rotation + turn, out[:, 9:] + grip], dim=1)
 
     def _refine(self, points: torch.Tensor, coarse: torch.Tensor, ctx: torch.Tensor):
         """A second look around the vote (Frustum PointNets' centre refinement): the future points

@@ -36,8 +36,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-change", dest="change", action="store_false", default=None,
                    help="pointnet_id: leave out the per-point distance to the other state's cloud")
     p.add_argument("--no-proprio", dest="proprio", action="store_false", default=None,
-                   help="predict the gripper bit from the images or points alone, not as toggle-or-keep of "
-                        "the robot's current gripper state (the paper's models as written)")
+                   help="leave out the robot's current gripper state (proprioception) and predict the gripper "
+                        "bit from the images or points alone (the paper's models as written)")
     p.add_argument("--noise", type=float, default=0.2, help="relative Gaussian noise in training (the paper's 20 %%)")
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--lr", type=float, default=1e-3)

@@ -75,18 +75,6 @@ def test_gripper_state_comes_from_proprioception():
         gripper_closed_now([open_, _state([[0.0, 0.0, 0.1]])])
 
 
-def test_toggled_gripper_flips_with_the_current_state():
-    import torch
-
-    from world_model.policy.actions import toggled_gripper
-
-    toggle = torch.tensor([[2.0], [2.0], [-3.0], [-3.0]])      # toggle, toggle, keep, keep
-    closed = torch.tensor([[0.0], [1.0], [0.0], [1.0]])
-    # open + toggle -> closed (logit +2); closed + toggle -> open (-2); keep: open stays open (-3),
-    # closed stays closed (+3)
-    assert toggled_gripper(toggle, closed).flatten().tolist() == [2.0, -2.0, -3.0, 3.0]
-
-
 def test_moved_share_hand_computed():
     from world_model.policy.pointnet import moved_share
 
