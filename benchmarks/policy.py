@@ -15,8 +15,8 @@ predictions). Prints the table next to the paper's Table 4 and writes
 
 Sizing, measured on the 2-core machine (partly shared): building ~2.3 s per demo with 2 workers,
 training the tiny preset 6.6 steps/s (pointnet_id) to ~25 steps/s (image models), evaluating ~7
-episodes per minute (expert + 5 rollouts). The defaults (nine tasks, 270 demos, 4 x 4000 steps, 90
-episodes): build 10.5 + training 18 + evaluation 14 = about 52 minutes, inside the issue's 2 hours.
+episodes per minute (expert + 5 rollouts). The defaults (nine tasks, 270 demos, 4 x 8000 steps, 90
+episodes): build 10.5 + training 45 + evaluation 14 = about 70 minutes, inside the issue's 2 hours.
 """
 
 from __future__ import annotations
