@@ -54,6 +54,12 @@ class Runner:
         self.waypoint = self._command()  # [7] the end of the segment in force
         self.waypoints: list[np.ndarray] = []   # recorded segment ends, in order
         self.waypoint_ends: list[int] = []       # the step index just after each one's segment
+        self._move_noise: tuple[np.random.Generator, float] | None = None
+
+    def perturb_moves(self, rng: np.random.Generator, sigma_m: float) -> None:
+        """From now on, offset every move's target position by N(0, sigma_m) per axis (the expert's
+        noise injection: source.PyBulletParams.expert_noise_m); the offset target is the waypoint."""
+        self._move_noise = (rng, float(sigma_m))
 
     # -- low level ---------------------------------------------------------------------------
     def step(self, pos=None, orn=None) -> None:
@@ -110,6 +116,8 @@ class Runner:
         r = self.robot
         p0, q0 = r.target_pos.copy(), r.target_orn.copy()
         pos = np.asarray(pos, float)
+        if self._move_noise is not None:
+            pos = pos + self._move_noise[0].normal(0.0, self._move_noise[1], 3)
         orn = q0 if orn is None else np.asarray(orn, float)
         self._begin(pos, orn, r.gripper_closed)
         angle = (Rotation.from_quat(q0).inv() * Rotation.from_quat(orn)).magnitude()

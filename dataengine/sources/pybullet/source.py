@@ -41,6 +41,11 @@ class PyBulletParams(SourceParams):
     fps: float = Field(10.0, gt=0.5, le=60)              # frames recorded per simulated second
     max_frames: int = Field(60, ge=2, le=1000)           # longer episodes are subsampled evenly
     max_attempts: int = Field(5, ge=1, le=50)
+    # DART-style noise injection (Laskey et al. 2017): every expert move's target position is offset by
+    # Gaussian noise of this standard deviation (metres, per axis) and the offset target is what is
+    # executed and recorded as the action, so the data stays consistent and shows states a little off
+    # the expert's path (the ones a learned policy's own errors lead to). 0 = the noiseless expert.
+    expert_noise_m: float = Field(0.0, ge=0.0, le=0.05)
     # "geometry": analytic per primitive, z-buffer differences on the robot's mesh links;
     # "geometry_raycast": the same with ray casts on mesh links (slow); "raycast": every pixel ray
     # cast (slow reference); "depth": geometry.depth_to_normals everywhere; "none": no normals
@@ -100,6 +105,8 @@ class PyBulletSource:
         world = self.build_world(cid, task_name, seed)
         run, task = world.run, world.task
         run.settle_world()
+        if policy is None and self.params.expert_noise_m > 0:
+            run.perturb_moves(np.random.default_rng(derive_seed(seed, "expert_noise")), self.params.expert_noise_m)
         (policy or (lambda r, t: t.expert(r)))(run, task)
         run.hold(int(0.3 * sim.SIM_HZ))     # the world settles; the predicate is judged at rest
         run.snapshots.append(run.snapshot())

@@ -41,3 +41,21 @@ def test_the_action_at_a_keyframe_is_the_next_keyframes_pose():
     changes = [t for t in range(1, ep.num_frames) if not np.array_equal(ep.action[t], ep.action[t - 1])]
     assert set(changes) <= set(k)
     assert np.array_equal(ep.state[:, -1], ep.action[:, 6])      # the gripper flag is the one commanded
+
+
+def test_expert_noise_offsets_the_recorded_waypoints_and_they_are_reached():
+    def episode(noise):
+        params = PyBulletSource.Params(tasks=["pick_and_place"], cameras=["front"], height=16, width=16,
+                                       max_frames=49, normals="none", segmentation=False, expert_noise_m=noise)
+        return PyBulletSource(params, "k").episode(0, seed=3)
+
+    clean, noisy, again = episode(0.0), episode(0.01), episode(0.01)
+    assert np.array_equal(noisy.action, again.action) and np.array_equal(noisy.state, again.state)
+    assert clean.extra["attempt_seed"] == noisy.extra["attempt_seed"]     # the same scene, another path
+    kc, kn = clean.keyframes, noisy.keyframes
+    assert len(kc) == len(kn)
+    offsets = noisy.action[kn[:-1], :3] - clean.action[kc[:-1], :3]
+    assert 0.004 < offsets.std() < 0.02, offsets         # about the asked 1 cm per axis, not zero
+    np.testing.assert_allclose(noisy.action[kn[:-1], 3:], clean.action[kc[:-1], 3:], atol=1e-6)
+    for i in range(len(kn) - 1):      # the offset target is the action, and the robot reaches it
+        assert np.linalg.norm(noisy.ee_pose[kn[i + 1]][:3, 3] - noisy.action[kn[i], :3]) < 0.02, i
