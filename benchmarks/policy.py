@@ -3,7 +3,8 @@
     python benchmarks/policy.py [--tasks ...] [--demos 30] [--episodes 10] [--steps 4000] [--json PATH]
 
 Builds `--demos` expert demonstrations per task with the PyBullet source (front + overhead
-cameras, 64x64, every frame kept so keyframes are the expert's own), trains the policies
+cameras, 64x64, every frame kept so keyframes are the expert's own, `--expert-noise` 5 mm of DART
+noise injection: docs/pybullet.md), trains the policies
 (`world-model policy train`: pointnet_id, image_id, image_bc and the paper's ID as written,
 pointnet_id --head global --no-change --no-proprio) on all tasks together, and evaluates
 them closed loop (`world-model policy evaluate`) on `--episodes` unseen seeds per task, beside
@@ -49,11 +50,12 @@ ID_ROW, ID2D_ROW, BC_ROW = "pointnet_id (oracle keyframes)", "image_id (oracle k
 PAPER_ROW = {ID_ROW: "4DWM (Ours)", ID2D_ROW: "UniPi*", BC_ROW: "Image-BC"}
 
 
-def demo_recipe(tasks: list[str], demos: int, size: int, seed: int) -> dict:
+def demo_recipe(tasks: list[str], demos: int, size: int, seed: int, expert_noise: float = 0.0) -> dict:
     return {"name": "policy_demos", "seed": seed, "splits": {"train": 1.0},
             "sources": [{"name": "panda", "type": "pybullet", "episodes": demos * len(tasks),
                          "params": {"tasks": tasks, "cameras": ["front", "overhead"], "height": size,
-                                    "width": size, "max_frames": 1000, "normals": "none"}}],
+                                    "width": size, "max_frames": 1000, "normals": "none",
+                                    "expert_noise_m": expert_noise}}],
             "shards": {"max_samples": 64, "episodes_per_task": max(1, demos // 2)},
             "executor": {"type": "local", "workers": 2}, "on_error": "stop"}
 
@@ -69,6 +71,10 @@ def main(argv=None) -> int:
     ap.add_argument("--noise", type=float, default=0.02,
                     help="relative training noise (the paper's 20 %% is meant for predicted keyframes; with oracle "
                          "ones it costs the point model a factor 2 in position error: docs/policy.md)")
+    ap.add_argument("--expert-noise", type=float, default=0.005,
+                    help="metres: the demos' DART noise injection (PyBullet param expert_noise_m; 0 = the noiseless "
+                         "expert). With 0, the point model's own few-mm errors compound off the demos' states: "
+                         "close box 30 %% -> 100 %% with 5 mm (docs/policy.md)")
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
     ap.add_argument("--size", type=int, default=64, help="image height and width")
     ap.add_argument("--seed", type=int, default=0)
@@ -88,7 +94,8 @@ def run(args, work: Path) -> int:
     t0 = time.perf_counter()
     data = work / "demos"
     # a kept --work folder resumes (an identical recipe's finished build is reused, not rebuilt)
-    build(parse_recipe(demo_recipe(args.tasks, args.demos, args.size, args.seed), "policy benchmark"),
+    recipe = demo_recipe(args.tasks, args.demos, args.size, args.seed, args.expert_noise)
+    build(parse_recipe(recipe, "policy benchmark"),
           data, overwrite=args.work is None, progress=True)
     times["build_s"] = time.perf_counter() - t0
     runs = []
