@@ -221,7 +221,11 @@ def _resolved(cfg, kind: str, key: str, index: int, path: str):
         params = cls.Params.model_validate(cfg.params)
     except ValidationError as exc:
         _raise_validation(path, exc, (key, index, "params"))
-    return cfg.model_copy(update={"params": params.model_dump(mode="json")})
+    dumped = params.model_dump(mode="json")
+    for name in getattr(cls.Params, "identity_neutral_defaults", ()):
+        if getattr(params, name) == cls.Params.model_fields[name].default:
+            dumped.pop(name)
+    return cfg.model_copy(update={"params": dumped})
 
 
 def load_recipe(path: str | Path, overrides: dict[str, Any] | None = None) -> Recipe:

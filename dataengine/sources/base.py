@@ -23,6 +23,9 @@ class SourceParams(BaseModel):
     """Base for source parameter models: unknown keys are errors."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+    # parameters added after recipes were published: at their default they are left out of a resolved
+    # recipe (recipe._resolved), so those recipes keep their content hash and their builds resume
+    identity_neutral_defaults: ClassVar[tuple[str, ...]] = ()
 
 
 @runtime_checkable

@@ -57,6 +57,17 @@ def test_defaults_are_resolved_and_hash_ignores_executor():
     assert parse_recipe(__import__("yaml").safe_load(a.to_yaml())) == a
 
 
+def test_a_later_parameter_at_its_default_leaves_the_identity_alone():
+    def pybullet(**params):
+        return parse_recipe({"name": "p", "seed": 0, "sources": [{"name": "s", "type": "pybullet", "episodes": 1,
+                                                                  "params": params}]})
+
+    plain, zero, noisy = pybullet(), pybullet(expert_noise_m=0.0), pybullet(expert_noise_m=0.005)
+    assert "expert_noise_m" not in plain.sources[0].params and "expert_noise_m" not in zero.sources[0].params
+    assert noisy.sources[0].params["expert_noise_m"] == 0.005
+    assert plain.content_hash() == zero.content_hash() != noisy.content_hash()
+
+
 def test_builtins_are_the_entry_points_of_pyproject():
     """One registry: pyproject's entry points are what the installed package registers, every
     one of them loads, and the built-in sources include pybullet (a stale install fails here)."""

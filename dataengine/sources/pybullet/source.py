@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, field_validator
@@ -46,6 +46,7 @@ class PyBulletParams(SourceParams):
     # executed and recorded as the action, so the data stays consistent and shows states a little off
     # the expert's path (the ones a learned policy's own errors lead to). 0 = the noiseless expert.
     expert_noise_m: float = Field(0.0, ge=0.0, le=0.05)
+    identity_neutral_defaults: ClassVar[tuple[str, ...]] = ("expert_noise_m",)
     # "geometry": analytic per primitive, z-buffer differences on the robot's mesh links;
     # "geometry_raycast": the same with ray casts on mesh links (slow); "raycast": every pixel ray
     # cast (slow reference); "depth": geometry.depth_to_normals everywhere; "none": no normals
