@@ -55,12 +55,10 @@ class Runner:
         self.waypoints: list[np.ndarray] = []   # recorded segment ends, in order
         self.waypoint_ends: list[int] = []       # the step index just after each one's segment
         self._move_noise: tuple[np.random.Generator, float] | None = None
-        self._nominal_pos: np.ndarray | None = None    # the last move's target before its noise
 
     def perturb_moves(self, rng: np.random.Generator, sigma_m: float) -> None:
         """From now on, offset every move's target position by N(0, sigma_m) per axis (the expert's
-        noise injection: source.PyBulletParams.expert_noise_m); the offset target is the waypoint. A
-        gripper change then first moves back to the last move's un-noised target."""
+        noise injection: source.PyBulletParams.expert_noise_m); the offset target is the waypoint."""
         self._move_noise = (rng, float(sigma_m))
 
     # -- low level ---------------------------------------------------------------------------
@@ -116,18 +114,12 @@ class Runner:
     def move(self, pos, orn=None, speed=0.4, ang_speed=2.0, settle=0.003, max_settle=90) -> None:
         """Straight line with smooth timing to an end-effector pose, then wait until it is reached."""
         r = self.robot
+        p0, q0 = r.target_pos.copy(), r.target_orn.copy()
         pos = np.asarray(pos, float)
         if self._move_noise is not None:
-            self._nominal_pos = pos
             pos = pos + self._move_noise[0].normal(0.0, self._move_noise[1], 3)
-        orn = r.target_orn.copy() if orn is None else np.asarray(orn, float)
+        orn = q0 if orn is None else np.asarray(orn, float)
         self._begin(pos, orn, r.gripper_closed)
-        self._glide(pos, orn, speed, ang_speed, settle, max_settle)
-        self._end()
-
-    def _glide(self, pos, orn, speed, ang_speed, settle=0.003, max_settle=90) -> None:
-        r = self.robot
-        p0, q0 = r.target_pos.copy(), r.target_orn.copy()
         angle = (Rotation.from_quat(q0).inv() * Rotation.from_quat(orn)).magnitude()
         seconds = max(np.linalg.norm(pos - p0) / speed, angle / ang_speed, 0.15)
         n = int(np.ceil(seconds * sim.SIM_HZ))
@@ -139,24 +131,15 @@ class Runner:
             if np.linalg.norm(r.ee_pose()[0] - pos) < settle:
                 break
             self.step()
+        self._end()
 
     def path(self, points, orns=None, speed=0.25) -> None:
         for i, pt in enumerate(points):
             self.move(pt, None if orns is None else orns[i], speed=speed, max_settle=0)
 
     def gripper(self, closed: bool, steps: int = 60) -> None:
-        r = self.robot
-        if self._nominal_pos is None:
-            self._begin(r.target_pos, r.target_orn, closed)
-        else:
-            # noise injection: the toggle's segment first takes back the last move's offset, as the
-            # expert's own correction, so a toggle pair shows the arm moving a little (as it does when a
-            # policy arrives off the oracle's keyframe) rather than never; the executor's speed law
-            pos, orn, self._nominal_pos = self._nominal_pos, r.target_orn.copy(), None
-            self._begin(pos, orn, closed)
-            self._glide(pos, orn, EXEC_SPEED_CLOSED if r.gripper_closed else EXEC_SPEED_OPEN,
-                        EXEC_ANG_SPEED_CLOSED if r.gripper_closed else EXEC_ANG_SPEED_OPEN)
-        r.set_gripper(closed)
+        self._begin(self.robot.target_pos, self.robot.target_orn, closed)
+        self.robot.set_gripper(closed)
         self.hold(steps)
 
     def hold(self, steps: int = 30) -> None:

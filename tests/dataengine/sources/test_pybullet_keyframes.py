@@ -57,8 +57,5 @@ def test_expert_noise_offsets_the_recorded_waypoints_and_they_are_reached():
     offsets = noisy.action[kn[:-1], :3] - clean.action[kc[:-1], :3]
     assert 0.004 < offsets.std() < 0.02, offsets         # about the asked 1 cm per axis, not zero
     np.testing.assert_allclose(noisy.action[kn[:-1], 3:], clean.action[kc[:-1], 3:], atol=1e-6)
-    toggles = [i for i in range(1, len(kn) - 1) if noisy.action[kn[i], 6] != noisy.action[kn[i - 1], 6]]
-    assert len(toggles) == 2            # grasp and release: they take back the move's offset, to the nominal spot
-    np.testing.assert_allclose(offsets[toggles], 0.0, atol=1e-9)
     for i in range(len(kn) - 1):      # the offset target is the action, and the robot reaches it
         assert np.linalg.norm(noisy.ee_pose[kn[i + 1]][:3, 3] - noisy.action[kn[i], :3]) < 0.02, i
