@@ -75,6 +75,9 @@ def main(argv=None) -> int:
                     help="metres: the demos' DART noise injection (PyBullet param expert_noise_m; 0 = the noiseless "
                          "expert). With 0, the point model's own few-mm errors compound off the demos' states: "
                          "close box 30 %% -> 100 %% with 5 mm (docs/policy.md)")
+    ap.add_argument("--lead-frames", type=int, default=2,
+                    help="`policy train --lead-frames`: also train on the states 1..N frames short of each keyframe "
+                         "(0: keyframe states only, as before session 10)")
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
     ap.add_argument("--size", type=int, default=64, help="image height and width")
     ap.add_argument("--seed", type=int, default=0)
@@ -104,7 +107,7 @@ def run(args, work: Path) -> int:
         out = work / f"run_{model}"
         rc = world_model(["policy", "train", str(data), *MODELS[model], "--out", str(out), "--preset",
                           args.preset, "--max-steps", str(args.steps), "--seed", str(args.seed),
-                          "--noise", str(args.noise), "--overwrite"])
+                          "--noise", str(args.noise), "--lead-frames", str(args.lead_frames), "--overwrite"])
         if rc:
             return rc
         times[f"train_{model}_s"] = time.perf_counter() - t0

@@ -10,6 +10,11 @@ action at keyframe i is keyframe i+1's commanded pose and gripper (docs/envs.md)
 pairs' actions one after another in the environment (`control="keyframe"`) is the keyframe replay
 the policies are measured against. Frame 0 is a keyframe in current shards; where it is not, it is
 prepended as the first state (its action is likewise the next keyframe's pose).
+
+With `lead_frames=N`, each keyframe state also gets the states of the N clip frames before it that
+still belong to its segment (`Demo.leads`: the arm a few millimetres to centimetres short of the
+keyframe, read from the whole clips in a third pass): training.pairs_of turns them into the pairs a
+policy meets in closed loop, where it arrives near a keyframe but not on it.
 """
 
 from __future__ import annotations
@@ -33,11 +38,14 @@ class Demo:
     states: list[State]                 # frame 0, then every keyframe
     actions: np.ndarray                 # [len(states) - 1, 7] the action at each state but the last
     frames: list[int] = field(default_factory=list)   # the clip frame of each state
+    # per state, the states of up to N frames before it within its segment (nearest first; `lead_frames`)
+    leads: list[list[State]] = field(default_factory=list)
 
 
-def load_demos(data, cameras: list[str], max_demos: int | None = None) -> list[Demo]:
+def load_demos(data, cameras: list[str], max_demos: int | None = None, lead_frames: int = 0) -> list[Demo]:
     """Every complete episode of `data` (a dataset folder or anything open_dataset takes) that has
-    all `cameras`; InputError naming the dataset when none has, or a sample lacks actions."""
+    all `cameras`; InputError naming the dataset when none has, or a sample lacks actions.
+    `lead_frames`: also read the states up to that many frames before each keyframe (Demo.leads)."""
     from dataengine import open_dataset
 
     common = dict(modalities=["rgb", "depth"], with_meta=True)
@@ -55,7 +63,56 @@ def load_demos(data, cameras: list[str], max_demos: int | None = None) -> list[D
             break
     if not demos:
         raise InputError(f"{data}: no episode has keyframes for all of the cameras {cameras}")
+    if lead_frames > 0:
+        _add_leads(data, cameras, demos, lead_frames, common)
     return demos
+
+
+def _add_leads(data, cameras: list[str], demos: list[Demo], n: int, common: dict) -> None:
+    """Fill each demo's `leads` from its whole clips: for state j (a keyframe at clip frame f_j), the
+    frames f_j - 1 ... f_j - n that come after the previous state's frame. Each lead state's gripper
+    flag is the one in force on the way to keyframe j (the previous action's, as _arrived_gripper)."""
+    import torch
+
+    from dataengine import open_dataset
+
+    wanted = {d.episode_id: d for d in demos}
+    clips: dict[str, dict] = {}
+    for it in open_dataset(data, **common):              # whole clips, one sample at a time
+        d = wanted.get(it["episode_id"])
+        if d is None or it["camera"] not in cameras:
+            continue
+        picks = [f for j in range(1, len(d.frames)) for f in _lead_frames(d.frames, j, n)]
+        idx = torch.as_tensor(picks, dtype=torch.long)    # fancy indexing copies: the clip is let go
+        clips.setdefault(d.episode_id, {})[it["camera"]] = {
+            "rgb": it["rgb"][idx], "depth": it["depth"][idx], "K": it["K"],
+            "T_world_cam": it["T_world_cam"][idx], **({"state": it["state"][idx]} if "state" in it else {})}
+        if len(clips[d.episode_id]) == len(cameras):
+            _fill_leads(d, {c: clips[d.episode_id][c] for c in cameras}, n)
+            del clips[d.episode_id]                     # done: the copies go with it
+    missing = [d.episode_id for d in demos if not d.leads]
+    if missing:
+        raise InputError(f"{data}: episode {missing[0]} has keyframes but no whole clip for all of {cameras}")
+
+
+def _lead_frames(frames: list[int], j: int, n: int) -> list[int]:
+    return [f for f in range(frames[j] - 1, frames[j] - n - 1, -1) if f > frames[j - 1]]
+
+
+def _fill_leads(d: Demo, items: dict, n: int) -> None:
+    k, leads = 0, [[]]
+    for j in range(1, len(d.frames)):
+        row = []
+        for _ in _lead_frames(d.frames, j, n):
+            s = _state(items, k)
+            if s.robot is not None:
+                s.robot = s.robot.copy()
+                s.robot[-1] = float(d.actions[j - 1][6] > 0.5)
+            row.append(s)
+            k += 1
+        leads.append(row)
+    d.leads = leads
+
 
 
 def _demo(eid: str, keyed: dict, first: dict) -> Demo:

@@ -1,6 +1,7 @@
 """`world-model policy train DATA --model pointnet_id|image_bc|image_id --out RUN [--max-steps N]
-[--seed S]`: a policy from the keyframes of a dataset's episodes (demos.py), written as RUN/config.json
-and a safetensors checkpoint (run_folder.py). The same data, config and seed give the same weights."""
+[--seed S] [--lead-frames N]`: a policy from the keyframes of a dataset's episodes (demos.py), written
+as RUN/config.json and a safetensors checkpoint (run_folder.py).
+The same data, config and seed give the same weights."""
 
 from __future__ import annotations
 
@@ -42,6 +43,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--max-demos", type=int, default=None, help="use at most this many episodes")
+    p.add_argument("--lead-frames", type=int, default=2,
+                   help="also train on the states this many clip frames before each keyframe (the arm still "
+                        "short of it), paired with that keyframe and with the next (training.pairs_of); 0: "
+                        "keyframe states only. Needs the demos' whole clips (build with every frame kept)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (1: these small models lose far more to thread waits on a busy "
                         "machine than they gain)")
@@ -60,6 +65,8 @@ def policy_config(args) -> dict:
 
 
 def _check(args) -> None:
+    if args.lead_frames < 0:
+        raise InputError(f"--lead-frames must be >= 0, got {args.lead_frames}")
     for name in ("max_steps", "batch_size"):
         if getattr(args, name) < 1:
             raise InputError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}")
@@ -77,7 +84,7 @@ def run(args) -> int:
     _check(args)
     cfg = policy_config(args)
     try:
-        demos = load_demos(str(args.data), list(args.cameras), args.max_demos)
+        demos = load_demos(str(args.data), list(args.cameras), args.max_demos, args.lead_frames)
     except (ValueError, OSError) as exc:
         raise InputError(f"{args.data}: cannot read demonstrations: {exc}") from None
     import torch
@@ -85,7 +92,7 @@ def run(args) -> int:
     torch.set_num_threads(max(1, args.threads))
     seed_everything(args.seed)
     model = make_policy(cfg)
-    pairs = pairs_of(demos)
+    pairs = pairs_of(demos, with_future=bool(model.needs_future))
     codec = ActionCodec.fit(np.stack([p.action for p in pairs]))
     tc = TrainConfig(steps=args.max_steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
     if not args.quiet:
@@ -97,6 +104,7 @@ def run(args) -> int:
               "height": int(view.rgb.shape[0]), "width": int(view.rgb.shape[1]),
               "tasks": sorted({d.task for d in demos}), "data": str(args.data), "seed": args.seed,
               "train": {"steps": tc.steps, "batch_size": tc.batch_size, "lr": tc.lr, "pairs": len(pairs),
+                        "lead_frames": args.lead_frames,
                         "episodes": len(demos)},
               "train_seeds": sorted({int(d.attempt_seed) for d in demos if d.attempt_seed is not None})}
     folder = save_run(args.out, tc.steps, model, config, history)
