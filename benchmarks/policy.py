@@ -77,7 +77,7 @@ def main(argv=None) -> int:
                          "close box 30 %% -> 100 %% with 5 mm (docs/policy.md)")
     ap.add_argument("--lead-frames", type=int, default=2,
                     help="`policy train --lead-frames`: also train on the states 1..N frames short of each keyframe "
-                         "(0: keyframe states only, as before session 10)")
+                         "(0: keyframe states only; docs/policy.md)")
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
     ap.add_argument("--size", type=int, default=64, help="image height and width")
     ap.add_argument("--seed", type=int, default=0)

@@ -45,8 +45,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-demos", type=int, default=None, help="use at most this many episodes")
     p.add_argument("--lead-frames", type=int, default=2,
                    help="also train on the states this many clip frames before each keyframe (the arm still "
-                        "short of it), paired with that keyframe and with the next (training.pairs_of); 0: "
-                        "keyframe states only. Needs the demos' whole clips (build with every frame kept)")
+                        "short of it), paired with the next keyframe and its action (training.pairs_of; ID models "
+                        "only); 0: keyframe states only. Reads the demos' whole clips (build with every frame kept)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (1: these small models lose far more to thread waits on a busy "
                         "machine than they gain)")
@@ -93,10 +93,11 @@ def run(args) -> int:
     seed_everything(args.seed)
     model = make_policy(cfg)
     pairs = pairs_of(demos, with_future=bool(model.needs_future))
-    codec = ActionCodec.fit(np.stack([p.action for p in pairs]))
+    codec = ActionCodec.fit(np.stack([p.action for p in pairs if not p.lead]))   # each recorded action once
     tc = TrainConfig(steps=args.max_steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
     if not args.quiet:
-        print(f"{args.model}: {len(demos)} demonstrations, {len(pairs)} keyframe pairs, "
+        leads = sum(p.lead for p in pairs)
+        print(f"{args.model}: {len(demos)} demonstrations, {len(pairs) - leads} keyframe pairs + {leads} lead pairs, "
               f"{sum(p.numel() for p in model.parameters()):,} parameters, {tc.steps} steps")
     history = train_model(model, pairs, codec, InstructionEmbedder(), tc, progress=not args.quiet)
     view = next(iter(demos[0].states[0].views.values()))

@@ -28,20 +28,19 @@ class Pair:
 
 def pairs_of(demos: list[Demo], with_future: bool = True) -> list[Pair]:
     """(state before keyframe i, state at keyframe i, instruction, action at keyframe i) of every demo,
-    then the pairs of its lead states (demos.load_demos(lead_frames=N)): a state L a frame or two short
-    of keyframe i gives
-    - (L, keyframe i, action i-1): finish the segment (the action in force at L), for every model;
-    - (L, keyframe i+1, action i): go on from near keyframe i, for models that read the future state
-      (`with_future`): what an ID policy meets in closed loop, having arrived near keyframe i, not on it.
-      A behaviour-cloning model has no future to tell this pair from the one before, so it skips it."""
+    then, for models that read the future state (`with_future`), the pairs of its lead states
+    (demos.load_demos(lead_frames=N)): a state L a frame or two short of keyframe i gives
+    (L, keyframe i+1, action i), "go on from near keyframe i": what an ID policy meets in closed loop,
+    having arrived near a keyframe, not on it (at a grasp: the fingers must close although the arm
+    still moved). The pair (L, keyframe i, action i-1), "finish the segment", is left out on purpose:
+    beside it, the grasp pair's future differs from its own only by the fingers' closing (a pixel at
+    64x64), and with it the 4D ID stopped closing the gripper on water plants (0 of 10; docs/policy.md).
+    A behaviour-cloning model has no future state to read, so it gets the keyframe pairs only."""
     pairs = [Pair(d.states[i], d.states[i + 1], d.instruction, d.actions[i])
              for d in demos for i in range(len(d.actions))]
-    for d in demos:
-        for i, leads in enumerate(d.leads):
-            for lead in leads:
-                pairs.append(Pair(lead, d.states[i], d.instruction, d.actions[i - 1], lead=True))
-                if with_future and i < len(d.actions):
-                    pairs.append(Pair(lead, d.states[i + 1], d.instruction, d.actions[i], lead=True))
+    if with_future:
+        pairs += [Pair(lead, d.states[i + 1], d.instruction, d.actions[i], lead=True)
+                  for d in demos for i, leads in enumerate(d.leads) if i < len(d.actions) for lead in leads]
     return pairs
 
 
@@ -53,17 +52,6 @@ class TrainConfig:
     weight_decay: float = 1e-4
     seed: int = 0
     log_every: int = 25
-    lead_share: float = 0.5     # of each batch drawn from the lead pairs, where there are any
-
-
-def draw_weights(pairs: list[Pair], lead_share: float) -> np.ndarray | None:
-    """Per-pair draw probabilities giving the lead pairs `lead_share` of every batch in all (there
-    are two to three times as many of them as keyframe pairs; left uniform, they would crowd out
-    the exact keyframe pairs); None (uniform) when there are none."""
-    lead = np.array([p.lead for p in pairs])
-    if not lead.any() or lead.all():
-        return None
-    return np.where(lead, lead_share / lead.sum(), (1 - lead_share) / (~lead).sum())
 
 
 def train_model(model: PolicyModel, pairs: list[Pair], codec: ActionCodec, embed: InstructionEmbedder,
@@ -74,13 +62,12 @@ def train_model(model: PolicyModel, pairs: list[Pair], codec: ActionCodec, embed
         model.set_position_normalisation(codec.mean, codec.spread)
     targets = codec.encode(np.stack([p.action for p in pairs]))
     text = embed([p.instruction for p in pairs])
-    weights = draw_weights(pairs, cfg.lead_share)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, cfg.steps), eta_min=cfg.lr * 0.05)
     history, start = [], time.perf_counter()
     model.train()
     for step in range(1, cfg.steps + 1):
-        idx = rng.choice(len(pairs), min(cfg.batch_size, len(pairs)), replace=len(pairs) < cfg.batch_size, p=weights)
+        idx = rng.choice(len(pairs), min(cfg.batch_size, len(pairs)), replace=len(pairs) < cfg.batch_size)
         batch = [pairs[i] for i in idx]
         inputs = model.inputs([p.now for p in batch], [p.future for p in batch], rng, train=True)
         loss, parts = action_loss(model(inputs, text[idx]), targets[idx])

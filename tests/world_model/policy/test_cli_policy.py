@@ -16,6 +16,7 @@ def test_train_then_evaluate(pick_demos, tmp_path, capsys):
                  str(run), "--max-steps", "3", "--cameras", "front", "--points", "64", "--quiet"]) == 0
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["policy"]["model"] == "pointnet_id" and cfg["train_seeds"] and cfg["height"] == 32
+    assert cfg["train"]["lead_frames"] == 2                                    # the default: lead states on
     assert (run / "checkpoints" / "step-000003" / "model.safetensors").is_file()
     out = tmp_path / "eval.json"
     assert main(["policy", "evaluate", str(run), "--tasks", "pick_and_place", "--episodes", "2", "--json",
@@ -42,6 +43,9 @@ def test_bad_input_exits_2(pick_demos, tmp_path, capsys):
     assert main(["policy", "train", str(pick_demos), "--model", "image_bc", "--head", "global",
                  "--out", str(tmp_path / "r")]) == 2
     assert "pointnet_id only" in capsys.readouterr().err and not (tmp_path / "r").exists()
+    assert main(["policy", "train", str(pick_demos), "--model", "image_bc", "--lead-frames", "-1",
+                 "--out", str(tmp_path / "r")]) == 2
+    assert "--lead-frames" in capsys.readouterr().err and not (tmp_path / "r").exists()
     assert main(["policy", "evaluate", str(tmp_path), "--episodes", "1"]) == 2
     assert "not a policy run folder" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
