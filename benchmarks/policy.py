@@ -24,9 +24,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -79,11 +82,14 @@ def main(argv=None) -> int:
                     help="`policy train --lead-frames`: also train on the states 1..N frames short of each keyframe "
                          "(0: keyframe states only; docs/policy.md)")
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
+    ap.add_argument("--jobs", type=int, default=2, help="models trained at once (one process and thread each)")
     ap.add_argument("--size", type=int, default=64, help="image height and width")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--work", type=Path, default=None, help="keep demos and runs here (default: a temp folder)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
+    if args.jobs < 1:
+        ap.error(f"--jobs must be >= 1, got {args.jobs}")
     missing = [t for t in PAPER_TASKS if t not in TASKS]
     if missing:
         print(f"note: no PyBullet analogue of {missing} yet; those columns stay empty")
@@ -101,17 +107,10 @@ def run(args, work: Path) -> int:
     build(parse_recipe(recipe, "policy benchmark"),
           data, overwrite=args.work is None, progress=True)
     times["build_s"] = time.perf_counter() - t0
-    runs = []
-    for model in args.models:
-        t0 = time.perf_counter()
-        out = work / f"run_{model}"
-        rc = world_model(["policy", "train", str(data), *MODELS[model], "--out", str(out), "--preset",
-                          args.preset, "--max-steps", str(args.steps), "--seed", str(args.seed),
-                          "--noise", str(args.noise), "--lead-frames", str(args.lead_frames), "--overwrite"])
-        if rc:
-            return rc
-        times[f"train_{model}_s"] = time.perf_counter() - t0
-        runs.append(str(out))
+    runs = [str(work / f"run_{model}") for model in args.models]
+    rc = train_all(args, data, work, times)
+    if rc:
+        return rc
     t0 = time.perf_counter()
     ev = work / "evaluate.json"
     columns = sorted(args.tasks, key=lambda t: list(PAPER_TASKS).index(t) if t in PAPER_TASKS else len(PAPER_TASKS))
@@ -137,6 +136,37 @@ def run(args, work: Path) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(args.json, json.dumps(out, indent=1, default=str).encode())
     return 0
+
+
+def train_command(args, data: Path, out: Path, model: str) -> list[str]:
+    return [sys.executable, "-m", "world_model.cli", "policy", "train", str(data), *MODELS[model], "--out", str(out),
+            "--preset", args.preset, "--max-steps", str(args.steps), "--seed", str(args.seed),
+            "--noise", str(args.noise), "--lead-frames", str(args.lead_frames), "--overwrite"]
+
+
+def child_env() -> dict:
+    """One thread per training process; this checkout importable (as the benchmark itself is)."""
+    path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
+    return {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": path}
+
+
+def train_all(args, data: Path, work: Path, times: dict) -> int:
+    """`policy train` per model, `--jobs` at a time (each a process with one thread: the training is
+    deterministic per seed either way), the longest first; each one's output in WORK/train_MODEL.log."""
+    def train(model: str) -> int:
+        t0 = time.perf_counter()
+        log = work / f"train_{model}.log"
+        with open(log, "wb") as f:
+            rc = subprocess.run(train_command(args, data, work / f"run_{model}", model), stdout=f,
+                                stderr=subprocess.STDOUT, env=child_env()).returncode
+        times[f"train_{model}_s"] = time.perf_counter() - t0
+        print(f"trained {model} in {times[f'train_{model}_s'] / 60:.1f} min (rc {rc}; log {log})", flush=True)
+        return rc
+
+    print(f"training {', '.join(args.models)}, {args.jobs} at a time; logs in {work}/train_*.log", flush=True)
+    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        codes = list(pool.map(train, args.models))
+    return next((rc for rc in codes if rc), 0)
 
 
 def check_targets(rows: dict, tasks: list[str]) -> dict:
