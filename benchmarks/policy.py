@@ -14,10 +14,12 @@ predictions). Prints the table next to the paper's Table 4 and writes
 `{"policies": {name: {"tasks": {task: {"success_rate": .., "episodes": ..}}}}, "targets": ..., "paper": ...,
 "config": ...}`, `targets` saying per task whether the 4D ID reached 90 % of the replay.
 
-Sizing, measured on the 2-core machine (partly shared): building ~2.3 s per demo with 2 workers,
-training the tiny preset 6.6 steps/s (pointnet_id) to ~25 steps/s (image models), evaluating ~7
-episodes per minute (expert + 5 rollouts). The defaults (nine tasks, 270 demos, 4 x 8000 steps, 90
-episodes): build 10.5 + training 45 + evaluation 14 = about 70 minutes, inside the issue's 2 hours.
+Sizing, measured on the 2-core machine: building ~1.6 s per demo with 2 workers, training the
+tiny preset ~6 steps/s (pointnet_id) to 20-35 steps/s (the others), `--jobs 2` models at once (one
+core each), evaluating ~7 episodes per minute (expert + 5 rollouts). The defaults (nine tasks, 270
+demos, 4 x 8000 steps, 90 episodes): build 7.6 + training 40 one after another (measured with one
+job; with two, the wall time is pointnet_id's own 23) + evaluation 14: 61 minutes with one job, about
+45 with two; `--demos 60` with two measured 50 (build 13.9). Inside the issue's 2 hours either way.
 """
 
 from __future__ import annotations
