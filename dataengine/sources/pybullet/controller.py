@@ -22,6 +22,42 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from . import sim
 
+# A turn within this of half a turn goes the way of NEAR_HALF_TURN_AXIS (below)
+NEAR_HALF_TURN = 0.35            # radians (20 degrees)
+NEAR_HALF_TURN_AXIS = np.array([0.0, 0.0, 1.0])   # world z: counter-clockwise seen from above
+
+
+def _half_turn_way(q0, q1):
+    """The (world-frame) rotation vector of the turn from q0 to q1 that `orientation_path` takes when
+    the turn is near half a turn and the shortest way turns about an axis pointing below the horizon,
+    else None (the shortest way). Near pi the shortest way's axis flips with a degree's change of
+    target, and so does the arm's IK posture: water plants' first move (top-down to side grasp,
+    179.99 degrees) put the arm on either of two postures, joint 5 about 335 degrees apart, for
+    targets a degree from the expert's (docs/policy.md)."""
+    r0, r1 = Rotation.from_quat(q0), Rotation.from_quat(q1)
+    v = (r1 * r0.inv()).as_rotvec()                        # world frame, angle <= pi
+    angle = float(np.linalg.norm(v))
+    if angle < np.pi - NEAR_HALF_TURN or float(v @ NEAR_HALF_TURN_AXIS) >= 0:
+        return None
+    return -(2 * np.pi - angle) * v / angle                 # the other way round, the same end
+
+
+def turn_angle(q0, q1) -> float:
+    """Radians turned by `orientation_path` from q0 to q1."""
+    way = _half_turn_way(q0, q1)
+    return (Rotation.from_quat(q0).inv() * Rotation.from_quat(q1)).magnitude() if way is None \
+        else float(np.linalg.norm(way))
+
+
+def orientation_path(q0, q1, s) -> np.ndarray:
+    """Quaternions [len(s), 4] from q0 (s = 0) to q1 (s = 1): scipy's slerp (the shortest way),
+    except within NEAR_HALF_TURN of half a turn, where the turn goes about the axis with a positive
+    component along NEAR_HALF_TURN_AXIS, so that nearby targets turn the same way round."""
+    way = _half_turn_way(q0, q1)
+    if way is None:
+        return Slerp([0, 1], Rotation.from_quat([q0, q1]))(s).as_quat()   # one call: scipy's is costly
+    return (Rotation.from_rotvec(np.asarray(s)[:, None] * way) * Rotation.from_quat(q0)).as_quat()
+
 
 @dataclass
 class Snapshot:
@@ -120,11 +156,11 @@ class Runner:
             pos = pos + self._move_noise[0].normal(0.0, self._move_noise[1], 3)
         orn = q0 if orn is None else np.asarray(orn, float)
         self._begin(pos, orn, r.gripper_closed)
-        angle = (Rotation.from_quat(q0).inv() * Rotation.from_quat(orn)).magnitude()
+        angle = turn_angle(q0, orn)
         seconds = max(np.linalg.norm(pos - p0) / speed, angle / ang_speed, 0.15)
         n = int(np.ceil(seconds * sim.SIM_HZ))
         s = 0.5 - 0.5 * np.cos(np.pi * np.arange(1, n + 1) / n)
-        quats = Slerp([0, 1], Rotation.from_quat([q0, orn]))(s).as_quat()   # one call: scipy's is costly
+        quats = orientation_path(q0, orn, s)
         for si, qi in zip(s, quats):
             self.step(p0 + si * (pos - p0), qi)
         for _ in range(max_settle):
