@@ -49,7 +49,7 @@ class LoadedPolicy:
         k = int(getattr(self.model, "draws", 1))
         inputs = self.model.inputs([now] * k, [future] * k if future is not None else None, rng, train=False)
         out = self.model(inputs, self.embed([instruction] * k))
-        return self.codec.decode(out.mean(dim=0, keepdim=True))[0]
+        return self.codec.decode(self.codec.average(out))[0]
 
 
 def load_policy(run: Path, embed: InstructionEmbedder | None = None) -> LoadedPolicy:
