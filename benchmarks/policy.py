@@ -1,6 +1,6 @@
 """Policies on the PyBullet tasks, closed loop, in the paper's Table 4 layout (issue 17).
 
-    python benchmarks/policy.py [--tasks ...] [--demos 30] [--episodes 10] [--steps 4000] [--json PATH]
+    python benchmarks/policy.py [--tasks ...] [--demos 30] [--episodes 30] [--steps 8000] [--json PATH]
 
 Builds `--demos` expert demonstrations per task with the PyBullet source (front + overhead
 cameras, 64x64, every frame kept so keyframes are the expert's own, `--expert-noise` 5 mm of DART
@@ -17,9 +17,10 @@ predictions). Prints the table next to the paper's Table 4 and writes
 Sizing, measured on the 2-core machine: building ~1.6 s per demo with 2 workers, training the
 tiny preset ~6 steps/s (pointnet_id) to 20-35 steps/s (the others), `--jobs 2` models at once (one
 core each), evaluating ~7 episodes per minute (expert + 5 rollouts). The defaults (nine tasks, 270
-demos, 4 x 8000 steps, 90 episodes): build 7.6 + training 40 one after another (measured with one
-job; with two, the wall time is pointnet_id's own 23) + evaluation 14: 61 minutes with one job, about
-45 with two; `--demos 60` with two measured 50 (build 13.9). Inside the issue's 2 hours either way.
+demos, 4 x 8000 steps, 270 episodes): build 7.6 + training 40 one after another (measured with one
+job; with two, the wall time is pointnet_id's own 23) + evaluation about 40: about 70 minutes with
+two jobs, inside the issue's 2 hours. 30 episodes per task, not 10: at 10, one failure more or less
+moves a task across the 90 % target (the Wilson interval of 9/10 is 60-98 %).
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--tasks", nargs="+", default=default_tasks, help="default: the paper's nine analogues")
     ap.add_argument("--demos", type=int, default=30, help="expert demonstrations per task")
-    ap.add_argument("--episodes", type=int, default=10, help="evaluation episodes per task")
+    ap.add_argument("--episodes", type=int, default=30, help="evaluation episodes per task")
     ap.add_argument("--steps", type=int, default=8000, help="training steps per model")
     ap.add_argument("--preset", default="tiny", help="tiny (256 points) | cpu (1024) | paper (8192)")
     ap.add_argument("--noise", type=float, default=0.02,
