@@ -1,17 +1,21 @@
 """The 7-DoF action as a network target and back: position normalised by the training actions'
 mean and spread, orientation as the 6-D rotation representation (two columns of the matrix: no
 wrap-around at pi, unlike axis-angle, and the top-down grasps sit right at |rotvec| = pi), gripper
-as a logit. Networks output 10 numbers: 3 position, 6 rotation, 1 gripper logit.
+as a logit. Networks output 11 numbers: 3 position, 6 rotation, 1 gripper logit, 1 twin logit.
 
 Half-turn twins (`ActionCodec.half_turn_twins`): a parallel gripper pointing down grasps the same
-way turned half a turn about its approach axis (R and R @ diag(-1, -1, 1): the 6-D target's sign
+way turned half a turn about its approach axis (R and R @ diag(-1, -1, 1): the 6-D vector's sign
 flips). The experts pick one of the two by a cut (put knife: the hand yaw in [-90, 90) degrees,
 which keeps joint 7 in range), so a knife heading a degree either side of the cut asks for hand
-yaws 178 degrees apart, and a regression averages them into a grasp across the handle (6 of 7
+yaws 178 degrees apart, and a regression blurs them into a grasp across the handle (6 of 7
 put-knife failures over 30 seeds lay within 18 degrees of that cut: docs/policy.md). With twins on,
-the loss of a top-down target is the smaller of the two twins' (the network may learn the smooth
-choice) and decoding turns a top-down hand back into the experts' yaw range. Off vertical (water
-plants' side grasp) the twin means another arm posture: the expert's own choice is kept there.
+a top-down target's rotation is regressed up to the twin (the loss is the smaller of the two
+twins', so the network may learn the smooth choice), and which twin the expert took is a separate
+logit (binary cross-entropy): where that choice is a cut, a wrong call is still a valid grasp; where
+it is a habit (open jar twists to -90 degrees, close box turns to +90), the expert's own turn
+comes back. Decoding takes the logit's twin, then turns a top-down hand whose yaw lies beyond
+90 + YAW_SLACK degrees back into the experts' range. Off vertical (water plants' side grasp) the
+twin means another arm posture: the expert's own rotation is regressed as it is.
 """
 
 from __future__ import annotations
@@ -23,7 +27,8 @@ import torch
 import torch.nn.functional as F
 from scipy.spatial.transform import Rotation
 
-OUT_DIM = 10
+OUT_DIM = 11
+ROT, GRIP, TWIN = slice(3, 9), 9, 10     # where the rotation, the gripper logit and the twin logit sit
 MIN_SPREAD = 0.05        # metres: an axis the demonstrations barely move along is not blown up
 TOP_DOWN_COS = 0.5       # a hand whose approach axis is within 60 degrees of straight down is "top-down"
 YAW_SLACK = np.radians(15)   # decoding leaves a top-down hand's yaw alone up to 90 + 15 degrees either way
@@ -33,7 +38,7 @@ YAW_SLACK = np.radians(15)   # decoding leaves a top-down hand's yaw alone up to
 class ActionCodec:
     mean: list[float]
     spread: list[float]
-    half_turn_twins: bool = False     # False in runs trained before twins existed: decode as they were
+    half_turn_twins: bool = False     # a run's config without the entry decodes without twins
 
     @classmethod
     def fit(cls, actions: np.ndarray, half_turn_twins: bool = True) -> ActionCodec:
@@ -44,14 +49,15 @@ class ActionCodec:
         return asdict(self)
 
     def encode(self, actions: np.ndarray) -> torch.Tensor:
-        """[B, 7] actions -> [B, 10] targets."""
+        """[B, 7] actions -> [B, 11] targets (the twin entry 0: its label depends on the output, action_loss)."""
         a = np.asarray(actions, np.float64)
         pos = (a[:, :3] - np.asarray(self.mean)) / np.asarray(self.spread)
         rot6 = Rotation.from_rotvec(a[:, 3:6]).as_matrix()[:, :, :2].transpose(0, 2, 1).reshape(-1, 6)
-        return torch.from_numpy(np.concatenate([pos, rot6, (a[:, 6:7] > 0.5)], axis=1).astype(np.float32))
+        grip = a[:, 6:7] > 0.5
+        return torch.from_numpy(np.concatenate([pos, rot6, grip, 0 * grip], axis=1).astype(np.float32))
 
     def decode(self, out: torch.Tensor) -> np.ndarray:
-        """[B, 10] network outputs -> [B, 7] actions (Gram-Schmidt on the rotation columns)."""
+        """[B, 11] network outputs -> [B, 7] actions (Gram-Schmidt on the rotation columns)."""
         o = out.detach().double().cpu()
         pos = o[:, :3].numpy() * np.asarray(self.spread) + np.asarray(self.mean)
         a1, a2 = o[:, 3:6], o[:, 6:9]
@@ -59,19 +65,20 @@ class ActionCodec:
         b2 = F.normalize(a2 - (b1 * a2).sum(1, keepdim=True) * b1, dim=1)
         R = torch.stack([b1, b2, torch.cross(b1, b2, dim=1)], dim=2).numpy()
         if self.half_turn_twins:
-            R = into_yaw_range(R)
+            R = into_yaw_range(twin_where(R, o[:, TWIN].numpy() > 0))
         rotvec = Rotation.from_matrix(R).as_rotvec()
-        grip = (o[:, 9:10].numpy() > 0).astype(np.float64)
+        grip = (o[:, GRIP:GRIP + 1].numpy() > 0).astype(np.float64)
         return np.concatenate([pos, rotvec, grip], axis=1).astype(np.float32)
 
-
     def average(self, out: torch.Tensor) -> torch.Tensor:
-        """[K, 10] outputs (one state, K point draws) -> [1, 10], each draw's rotation first turned
-        to the twin nearest draw 0's: twins' 6-D vectors have opposite signs and would cancel."""
+        """[K, 11] outputs (one state, K point draws) -> [1, 11], each draw first turned to the twin
+        nearest draw 0's (twins' 6-D vectors have opposite signs and would cancel; the twin logit,
+        relative to its own rotation, changes sign with it)."""
         if self.half_turn_twins:
-            flip = ((out[:, 3:9] * out[:1, 3:9]).sum(1) < 0) & is_top_down(out[:, 3:9])
+            flip = ((out[:, ROT] * out[:1, ROT]).sum(1) < 0) & is_top_down(out[:, ROT])
             out = out.clone()
-            out[flip, 3:9] = -out[flip, 3:9]
+            out[flip, ROT] = -out[flip, ROT]
+            out[flip, TWIN] = -out[flip, TWIN]
         return out.mean(dim=0, keepdim=True)
 
 
@@ -82,24 +89,34 @@ def is_top_down(rot6: torch.Tensor) -> torch.Tensor:
     return z[:, 2] < -TOP_DOWN_COS
 
 
+def twin_where(R: np.ndarray, flip: np.ndarray) -> np.ndarray:
+    """[B, 3, 3] hand rotations, [B] bool -> each flagged top-down hand replaced by its half-turn twin."""
+    R = np.array(R, np.float64)
+    R[flip & (R[:, 2, 2] < -TOP_DOWN_COS), :, :2] *= -1
+    return R
+
+
 def into_yaw_range(R: np.ndarray) -> np.ndarray:
     """[B, 3, 3] hand rotations -> the same with each top-down hand whose yaw (its x axis's heading)
     lies beyond 90 + YAW_SLACK degrees either way replaced by its half-turn twin (the experts' range)."""
-    R = np.array(R, np.float64)
     yaw = np.arctan2(R[:, 1, 0], R[:, 0, 0])
-    flip = (R[:, 2, 2] < -TOP_DOWN_COS) & (np.abs(yaw) > np.pi / 2 + YAW_SLACK)
-    R[flip, :, :2] *= -1
-    return R
+    return twin_where(R, np.abs(yaw) > np.pi / 2 + YAW_SLACK)
 
 
 def action_loss(out: torch.Tensor, target: torch.Tensor, half_turn_twins: bool = False) -> tuple[torch.Tensor, dict]:
     """Position and rotation MSE plus the gripper's binary cross-entropy; parts for logging. With
-    `half_turn_twins` a top-down target's rotation error is the smaller of its own and its twin's."""
+    `half_turn_twins` a top-down target's rotation error is the smaller of its own and its twin's,
+    and the twin logit learns (cross-entropy) whether the expert's rotation is the output's twin."""
     pos = F.mse_loss(out[:, :3], target[:, :3])
-    err = ((out[:, 3:9] - target[:, 3:9]) ** 2).mean(1)
+    err = ((out[:, ROT] - target[:, ROT]) ** 2).mean(1)
+    twin = torch.zeros(())
     if half_turn_twins:
-        twin = ((out[:, 3:9] + target[:, 3:9]) ** 2).mean(1)
-        err = torch.where(is_top_down(target[:, 3:9]), torch.minimum(err, twin), err)
+        top = is_top_down(target[:, ROT])
+        err = torch.where(top, torch.minimum(err, ((out[:, ROT] + target[:, ROT]) ** 2).mean(1)), err)
+        label = ((out[:, ROT].detach() * target[:, ROT]).sum(1) < 0).float()
+        if top.any():
+            twin = F.binary_cross_entropy_with_logits(out[top, TWIN], label[top])
     rot = err.mean()
-    grip = F.binary_cross_entropy_with_logits(out[:, 9], target[:, 9])
-    return pos + rot + grip, {"position": pos.item(), "rotation": rot.item(), "gripper": grip.item()}
+    grip = F.binary_cross_entropy_with_logits(out[:, GRIP], target[:, GRIP])
+    parts = {"position": pos.item(), "rotation": rot.item(), "gripper": grip.item(), "twin": twin.item()}
+    return pos + rot + grip + twin, parts

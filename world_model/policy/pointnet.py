@@ -3,7 +3,7 @@
 Each state's point cloud (world frame, background and floor removed: states.py; N points with
 colour) goes through one shared PointNet (a per-point MLP, then max- and mean-pooling over the
 points: Qi et al. 2017); the two global features, their difference and the instruction embedding
-are joined and a 4-layer MLP gives the 7-DoF action (actions.py's 10 outputs). Training adds the
+are joined and a 4-layer MLP gives the 7-DoF action (actions.py's 11 outputs). Training adds the
 paper's relative Gaussian noise to the point coordinates (not the colours).
 
 Two additions to the paper's model, both switchable for ablations:
@@ -144,7 +144,7 @@ class PointCloudID(nn.Module):
         fine, turn, grip = self._refine(inputs["near"], target, ctx[:, 0])
         world = (target + fine) * float(CLOUD_SCALE) + torch.from_numpy(CLOUD_CENTRE)
         position = (world - self.position_mean) / self.position_spread
-        return torch.cat([position, rotation + turn, out[:, 9:] + grip], dim=1)
+        return torch.cat([position, rotation + turn, out[:, 9:10] + grip, out[:, 10:]], dim=1)
 
     def _refine(self, points: torch.Tensor, coarse: torch.Tensor, ctx: torch.Tensor):
         """A second look around the vote (Frustum PointNets' centre refinement): the future points

@@ -2,7 +2,7 @@
 
 A policy model is a torch module with `needs_future` (whether it takes the next keyframe's state:
 the inverse dynamics models do, Image-BC does not), `inputs(now, future, rng, train)` (states ->
-tensors: point sampling, images, training noise) and `forward(inputs, text) -> [B, 10]`
+tensors: point sampling, images, training noise) and `forward(inputs, text) -> [B, 11]`
 (actions.py). The config names the model, a size preset and any overrides, and is what the run
 folder's config.json stores, so a checkpoint rebuilds the same module.
 """

@@ -63,7 +63,7 @@ def test_average_of_twin_draws_is_a_grasp_not_a_cancellation():
     codec = ActionCodec.fit(a)
     out = codec.encode(a)
     avg = codec.average(out)
-    assert avg.shape == (1, 10)
+    assert avg.shape == (1, 11)
     assert torch.allclose(avg[0, 3:9], out[0, 3:9], atol=1e-6)
     assert ActionCodec(codec.mean, codec.spread).average(out)[0, 3:9].abs().max() < 1e-6   # old: they cancel
 
@@ -75,26 +75,53 @@ def knife_targets(headings: np.ndarray) -> np.ndarray:
     return actions(*[top_down(y) for y in yaws])
 
 
-@pytest.mark.parametrize("twins", [True, False])
-def test_a_network_learns_the_grasp_across_the_cut_with_twins(twins):
-    """A small MLP from the knife's heading to the expert's grasp: with twins the rotation near the
-    expert's cut comes out right up to the half turn; without, the two sides blur into each other."""
+def inputs(headings: np.ndarray, task: int) -> torch.Tensor:
+    """The heading's cos and sin and a one-hot task: 0 knife, 1 jar (twists to -90), 2 box (+90)."""
+    onehot = np.eye(3)[np.full(len(headings), task)]
+    return torch.tensor(np.concatenate([np.cos(headings)[:, None], np.sin(headings)[:, None], onehot], 1),
+                        dtype=torch.float32)
+
+
+def fit_mlp(twins: bool):
+    """A small MLP from (heading, task) to the experts' grasps: the knife's (a cut at +-90 degrees)
+    and two habits at the cut itself, open jar's -90 and close box's +90 whatever the heading."""
     torch.manual_seed(0)
-    rng = np.random.default_rng(0)
-    train = rng.uniform(-np.pi, np.pi, 512)
-    codec = ActionCodec.fit(knife_targets(train), half_turn_twins=twins)
-    x = torch.tensor(np.stack([np.cos(train), np.sin(train)], 1), dtype=torch.float32)
-    y = codec.encode(knife_targets(train))
-    net = torch.nn.Sequential(torch.nn.Linear(2, 64), torch.nn.Tanh(), torch.nn.Linear(64, 10))
+    h = np.random.default_rng(0).uniform(-np.pi, np.pi, 3 * 256)
+    x = torch.cat([inputs(h[:256], 0), inputs(h[256:512], 1), inputs(h[512:], 2)])
+    a = np.concatenate([knife_targets(h[:256]), actions(*[top_down(-90)] * 256), actions(*[top_down(90)] * 256)])
+    codec = ActionCodec.fit(a, half_turn_twins=twins)
+    y = codec.encode(a)
+    net = torch.nn.Sequential(torch.nn.Linear(5, 64), torch.nn.Tanh(), torch.nn.Linear(64, 11))
     opt = torch.optim.Adam(net.parameters(), lr=1e-2)
-    for _ in range(600):
+    for _ in range(800):
         loss, _ = action_loss(net(x), y, half_turn_twins=twins)
         opt.zero_grad()
         loss.backward()
         opt.step()
+    return codec, net
+
+
+@pytest.mark.parametrize("twins", [True, False])
+def test_a_network_learns_the_grasp_across_the_cut_with_twins(twins):
+    """With twins the knife's rotation near the expert's cut comes out right up to the half turn;
+    without, the two sides blur into each other. Either way the habits come back as the expert's."""
+    codec, net = fit_mlp(twins)
     near_cut = np.radians([86.0, 88.0, 92.0, 94.0, -86.0, -88.0, -92.0, -94.0])
     with torch.no_grad():
-        got = codec.decode(net(torch.tensor(np.stack([np.cos(near_cut), np.sin(near_cut)], 1), dtype=torch.float32)))
+        knife = codec.decode(net(inputs(near_cut, 0)))
+        jar, box = codec.decode(net(inputs(near_cut, 1))), codec.decode(net(inputs(near_cut, 2)))
     want = knife_targets(near_cut)
-    off = [abs((hand_yaw_deg(g) - hand_yaw_deg(w) + 90) % 180 - 90) for g, w in zip(got, want)]   # modulo the twin
-    assert (max(off) < 2) if twins else (max(off) > 15)      # measured: 0.2 and 25 degrees
+    off = [abs((hand_yaw_deg(g) - hand_yaw_deg(w) + 90) % 180 - 90) for g, w in zip(knife, want)]   # modulo the twin
+    assert (max(off) < 5) if twins else (max(off) > 15)     # measured: 3.8 and 40 degrees
+    assert [hand_yaw_deg(j) for j in jar] == pytest.approx([-90] * 8, abs=3)       # not +90, its twin
+    assert [hand_yaw_deg(b) for b in box] == pytest.approx([90] * 8, abs=3)
+
+
+def test_the_twin_logit_picks_the_twin_and_flips_with_a_draw():
+    a = actions(top_down(-90), top_down(90))
+    codec = ActionCodec.fit(a)
+    out = codec.encode(a)
+    out[0, 10] = 3.0                                          # "the expert's rotation is this output's twin"
+    assert [hand_yaw_deg(x) for x in codec.decode(out)] == pytest.approx([90, 90], abs=1e-3)
+    avg = codec.average(out)                                  # draw 1 is draw 0's twin: turned, logit negated
+    assert avg[0, 10].item() == pytest.approx(1.5) and hand_yaw_deg(codec.decode(avg)[0]) == pytest.approx(90, abs=1e-3)
