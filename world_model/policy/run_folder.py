@@ -66,7 +66,10 @@ def load_policy(run: Path, embed: InstructionEmbedder | None = None) -> LoadedPo
     try:
         model.load_state_dict(tensors["model"])
     except RuntimeError as exc:
-        raise InputError(f"{folder}/model.safetensors does not fit its config: {exc}") from None
+        hint = ("; it was trained before the half-turn twin logit (its codec has no 'half_turn_twins': "
+                "10 outputs, this version's models 11, world_model/policy/actions.py): train it again"
+                if "half_turn_twins" not in config.get("codec", {}) else "")
+        raise InputError(f"{folder}/model.safetensors does not fit its config: {exc}{hint}") from None
     model.eval()
     return LoadedPolicy(policy_name(config["policy"]), model, ActionCodec(**config["codec"]), config,
                         embed or InstructionEmbedder())

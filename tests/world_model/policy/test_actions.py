@@ -125,3 +125,18 @@ def test_the_twin_logit_picks_the_twin_and_flips_with_a_draw():
     assert [hand_yaw_deg(x) for x in codec.decode(out)] == pytest.approx([90, 90], abs=1e-3)
     avg = codec.average(out)                                  # draw 1 is draw 0's twin: turned, logit negated
     assert avg[0, 10].item() == pytest.approx(1.5) and hand_yaw_deg(codec.decode(avg)[0]) == pytest.approx(90, abs=1e-3)
+
+
+def test_a_run_from_before_the_twin_logit_is_named_as_such(tmp_path):
+    """A checkpoint with 10 outputs (no twin logit) and a codec without the entry: InputError that
+    says why it does not load and what to do, not a bare state-dict mismatch."""
+    from dataengine.errors import InputError
+    from world_model.policy.protocol import make_policy
+    from world_model.policy.run_folder import load_policy, save_run
+
+    cfg = {"model": "image_bc", "preset": "tiny"}
+    model = make_policy(cfg)
+    model.head[-1] = torch.nn.Linear(model.head[-1].in_features, 10)      # the old action layout
+    save_run(tmp_path / "old", 1, model, {"policy": cfg, "codec": {"mean": [0.0] * 3, "spread": [1.0] * 3}}, [])
+    with pytest.raises(InputError, match="before the half-turn twin logit.*train it again"):
+        load_policy(tmp_path / "old")
