@@ -1,6 +1,6 @@
 """Policies on the PyBullet tasks, closed loop, in the paper's Table 4 layout (issue 17).
 
-    python benchmarks/policy.py [--tasks ...] [--demos 30] [--episodes 30] [--steps 8000] [--json PATH]
+    python benchmarks/policy.py [--tasks ...] [--demos 50] [--episodes 30] [--steps 8000] [--json PATH]
 
 Builds `--demos` expert demonstrations per task with the PyBullet source (front + overhead
 cameras, 64x64, every frame kept so keyframes are the expert's own, `--expert-noise` 5 mm of DART
@@ -70,7 +70,7 @@ def main(argv=None) -> int:
     default_tasks = [t for t in PAPER_TASKS if t in TASKS]
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--tasks", nargs="+", default=default_tasks, help="default: the paper's nine analogues")
-    ap.add_argument("--demos", type=int, default=30, help="expert demonstrations per task")
+    ap.add_argument("--demos", type=int, default=50, help="expert demonstrations per task")
     ap.add_argument("--episodes", type=int, default=30, help="evaluation episodes per task")
     ap.add_argument("--steps", type=int, default=8000, help="training steps per model")
     ap.add_argument("--preset", default="tiny", help="tiny (256 points) | cpu (1024) | paper (8192)")
