@@ -5,7 +5,7 @@
     image_bc.py      Image-BC baseline (image + instruction -> action)
     image_id.py      UniPi-style 2D inverse dynamics (two RGB frames + instruction -> action)
     image_encoder.py the RGB models' conv encoder;  mlp.py  the 4-layer MLP head
-    actions.py       7-DoF action <-> network targets (approach axis, finger line, gripper and side logits), the loss
+    actions.py       7-DoF action <-> network targets (6-D rotation, gripper and half-turn twin logits), the loss
     text.py          instruction embeddings (offline MiniLM, mean-pooled)
     states.py        views -> point cloud (background/floor removed) and images; training noise
     demos.py         demonstrations (frame 0 + keyframes, actions) from shards via open_dataset

@@ -3,7 +3,7 @@
 Each state's point cloud (world frame, background and floor removed: states.py; N points with
 colour) goes through one shared PointNet (a per-point MLP, then max- and mean-pooling over the
 points: Qi et al. 2017); the two global features, their difference and the instruction embedding
-are joined and a 4-layer MLP gives the 7-DoF action (actions.py's 14 outputs). Training adds the
+are joined and a 4-layer MLP gives the 7-DoF action (actions.py's 11 outputs). Training adds the
 paper's relative Gaussian noise to the point coordinates (not the colours).
 
 Two additions to the paper's model, both switchable for ablations:
@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .actions import GRIP, OUT_DIM, ROT_DIM, SIDE
+from .actions import OUT_DIM
 from .mlp import mlp
 from .states import (
     CHANGED_SHARE,
@@ -97,9 +97,9 @@ class PointCloudID(nn.Module):
         self.head = mlp(joined, hidden, OUT_DIM)
         if head == "vote":
             self.context = nn.Linear(joined, hidden)
-            self.vote = mlp(self.encoder.point_dim + hidden, hidden, 3 + ROT_DIM + 1, layers=3)
+            self.vote = mlp(self.encoder.point_dim + hidden, hidden, 3 + 6 + 1, layers=3)
             self.local = PointNetEncoder(tuple(widths), in_dim=self.encoder.net[0].in_features)
-            self.refine = mlp(self.local.out_dim + hidden, hidden, 3 + ROT_DIM + 1)
+            self.refine = mlp(self.local.out_dim + hidden, hidden, 3 + 6 + 1)
         # the action codec's position normalisation (set by training, stored in the checkpoint): votes
         # are cloud coordinates, the loss and the codec want normalised positions
         self.register_buffer("position_mean", torch.zeros(3))
@@ -137,14 +137,14 @@ class PointCloudID(nn.Module):
         if self.head_kind == "global":
             return out
         ctx = torch.relu(self.context(joined))[:, None].expand(-1, fb.shape[1], -1)
-        v = self.vote(torch.cat([fb, ctx], dim=2))                         # [B, N, 3 + 9 + 1]
-        w = torch.softmax(v[..., -1], dim=1)[..., None]                    # each point's say
+        v = self.vote(torch.cat([fb, ctx], dim=2))                         # [B, N, 10]
+        w = torch.softmax(v[..., 9], dim=1)[..., None]                     # each point's say
         target = (w * (inputs["future"][..., :3] + v[..., :3])).sum(1)     # cloud coordinates
-        rotation = (w * v[..., 3:3 + ROT_DIM]).sum(1)
+        rotation = (w * v[..., 3:9]).sum(1)
         fine, turn, grip = self._refine(inputs["near"], target, ctx[:, 0])
         world = (target + fine) * float(CLOUD_SCALE) + torch.from_numpy(CLOUD_CENTRE)
         position = (world - self.position_mean) / self.position_spread
-        return torch.cat([position, rotation + turn, out[:, GRIP:GRIP + 1] + grip, out[:, SIDE:]], dim=1)
+        return torch.cat([position, rotation + turn, out[:, 9:10] + grip, out[:, 10:]], dim=1)
 
     def _refine(self, points: torch.Tensor, coarse: torch.Tensor, ctx: torch.Tensor):
         """A second look around the vote (Frustum PointNets' centre refinement): the future points
@@ -159,4 +159,4 @@ class PointCloudID(nn.Module):
                             (f * near).sum(1) / near.sum(1).clamp(min=1)], dim=1)
         pooled = pooled * (near.sum(1) > 0).float()                         # nothing near: no correction
         r = self.refine(torch.cat([pooled, ctx], dim=1))
-        return torch.tanh(r[:, :3]) * LOCAL_RADIUS, r[:, 3:3 + ROT_DIM], r[:, 3 + ROT_DIM:]
+        return torch.tanh(r[:, :3]) * LOCAL_RADIUS, r[:, 3:9], r[:, 9:]

@@ -16,7 +16,7 @@ from dataengine.errors import InputError
 from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
 from dataengine.shards import atomic_write_bytes
 
-from .actions import REPRESENTATION, ActionCodec
+from .actions import ActionCodec
 from .protocol import PolicyModel, make_policy, policy_name
 from .states import State
 from .text import InstructionEmbedder
@@ -62,16 +62,14 @@ def load_policy(run: Path, embed: InstructionEmbedder | None = None) -> LoadedPo
     tensors, config, _ = load_checkpoint(folder, ("model",))
     if "policy" not in config:
         raise InputError(f"{folder}/config.json: no 'policy' entry (not a policy checkpoint)")
-    rotation = config.get("codec", {}).get("rotation")
-    if rotation != REPRESENTATION:
-        raise InputError(f"{folder}/config.json: the run's actions are coded with rotation {rotation!r} (an "
-                         f"older version: 10 or 11 outputs); this version's models output the hand's axis and "
-                         f"finger line ({REPRESENTATION!r}, 14 outputs, world_model/policy/actions.py): train it again")
     model = make_policy(config["policy"])
     try:
         model.load_state_dict(tensors["model"])
     except RuntimeError as exc:
-        raise InputError(f"{folder}/model.safetensors does not fit its config: {exc}") from None
+        hint = ("; it was trained before the half-turn twin logit (its codec has no 'half_turn_twins': "
+                "10 outputs, this version's models 11, world_model/policy/actions.py): train it again"
+                if "half_turn_twins" not in config.get("codec", {}) else "")
+        raise InputError(f"{folder}/model.safetensors does not fit its config: {exc}{hint}") from None
     model.eval()
     return LoadedPolicy(policy_name(config["policy"]), model, ActionCodec(**config["codec"]), config,
                         embed or InstructionEmbedder())

@@ -39,6 +39,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-proprio", dest="proprio", action="store_false", default=None,
                    help="leave out the robot's current gripper state (proprioception) and predict the gripper "
                         "bit from the images or points alone (the paper's models as written)")
+    p.add_argument("--no-half-turn-twins", dest="half_turn_twins", action="store_false",
+                   help="fit a top-down hand's rotation exactly as the expert turned it, not up to the "
+                        "parallel gripper's half turn (actions.py; for ablations)")
     p.add_argument("--noise", type=float, default=0.2, help="relative Gaussian noise in training (the paper's 20 %%)")
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--lr", type=float, default=1e-3)
@@ -93,7 +96,8 @@ def run(args) -> int:
     seed_everything(args.seed)
     model = make_policy(cfg)
     pairs = pairs_of(demos, with_future=bool(model.needs_future))
-    codec = ActionCodec.fit(np.stack([p.action for p in pairs if not p.lead]))   # each recorded action once
+    codec = ActionCodec.fit(np.stack([p.action for p in pairs if not p.lead]),   # each recorded action once
+                             half_turn_twins=args.half_turn_twins)
     tc = TrainConfig(steps=args.max_steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
     if not args.quiet:
         leads = sum(p.lead for p in pairs)

@@ -70,7 +70,7 @@ def train_model(model: PolicyModel, pairs: list[Pair], codec: ActionCodec, embed
         idx = rng.choice(len(pairs), min(cfg.batch_size, len(pairs)), replace=len(pairs) < cfg.batch_size)
         batch = [pairs[i] for i in idx]
         inputs = model.inputs([p.now for p in batch], [p.future for p in batch], rng, train=True)
-        loss, parts = action_loss(model(inputs, text[idx]), targets[idx])
+        loss, parts = action_loss(model(inputs, text[idx]), targets[idx], codec.half_turn_twins)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from world_model.policy.actions import GRIP, SIDE, ActionCodec
+from world_model.policy.actions import ActionCodec
 from world_model.policy.table4 import format_table, task_entry, wilson
 
 
@@ -22,12 +22,12 @@ def test_table_has_the_papers_columns():
 
 
 def test_action_codec_round_trip_near_pi():
-    """Top-down grasps sit at |rotvec| = pi, where axis-angle wraps: the axis and line do not."""
+    """Top-down grasps sit at |rotvec| = pi, where axis-angle wraps: the 6-D form does not."""
     a = np.array([[0.1, -0.2, 0.3, np.pi, 0.0, 0.0, 1.0], [0.0, 0.1, 0.2, 2.2, 2.2, 0.0, 0.0],
                   [0.3, 0.0, 0.1, 0.0, 0.3, -0.2, 1.0]], np.float32)
     codec = ActionCodec.fit(a)
     enc = codec.encode(a)
-    enc[:, [GRIP, SIDE]] = enc[:, [GRIP, SIDE]] * 20 - 10      # targets {0, 1} -> logits
+    enc[:, 9] = enc[:, 9] * 20 - 10                   # targets {0, 1} -> logits
     b = codec.decode(enc)
     from scipy.spatial.transform import Rotation
 
