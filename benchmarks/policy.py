@@ -14,12 +14,13 @@ predictions). Prints the table next to the paper's Table 4 and writes
 `{"policies": {name: {"tasks": {task: {"success_rate": .., "episodes": ..}}}}, "targets": ..., "paper": ...,
 "config": ...}`, `targets` saying per task whether the 4D ID reached 90 % of the replay.
 
-Sizing, measured on the 2-core machine: building ~1.6 s per demo with 2 workers, training the
+Sizing, measured on the 2-core machine: building ~1.5 s per demo with 2 workers, training the
 tiny preset ~6 steps/s (pointnet_id) to 20-35 steps/s (the others), `--jobs 2` models at once (one
-core each), evaluating ~7 episodes per minute (expert + 5 rollouts). The defaults (nine tasks, 270
-demos, 4 x 8000 steps, 270 episodes): build 7.6 + training 40 one after another (measured with one
-job; with two, the wall time is pointnet_id's own 23) + evaluation about 40: about 70 minutes with
-two jobs, inside the issue's 2 hours. 30 episodes per task, not 10: at 10, one failure more or less
+core each), evaluating ~6.4 episodes per minute (expert + 5 rollouts). The defaults (nine tasks, 450
+demos, 4 x 8000 steps, 270 episodes): build 11.6 + training 21 wall (pointnet_id's own; the other
+three 17 one after another on the other core) + evaluation 42: 75 minutes, inside the issue's 2
+hours. 50 demos, not 30: open drawer, open jar, put knife and sweep each gained 1-2 of 30 episodes
+(docs/policy.md). 30 episodes per task, not 10: at 10, one failure more or less
 moves a task across the 90 % target (the Wilson interval of 9/10 is 60-98 %).
 """
 
