@@ -30,7 +30,10 @@ def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
 def task_entry(successes: list[bool]) -> dict:
     n, k = len(successes), int(sum(successes))
     lo, hi = wilson(k, n)
-    return {"success_rate": k / n if n else 0.0, "episodes": n, "successes": k, "ci95": [lo, hi]}
+    # per_episode in evaluation order (the seeds are the JSON's eval_seeds): which scenes failed, for
+    # stepping through them and for comparing two runs episode by episode
+    return {"success_rate": k / n if n else 0.0, "episodes": n, "successes": k, "ci95": [lo, hi],
+            "per_episode": [bool(s) for s in successes]}
 
 
 def format_table(rows: dict[str, dict], tasks: list[str]) -> str:

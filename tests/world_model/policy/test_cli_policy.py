@@ -28,6 +28,7 @@ def test_train_then_evaluate(pick_demos, tmp_path, capsys):
     assert set(rows) == {"keyframe_replay", "pointnet_id (oracle keyframes)"}
     entry = rows["keyframe_replay"]["tasks"]["pick_and_place"]
     assert entry["episodes"] == 2 and 0 <= entry["ci95"][0] <= entry["success_rate"] <= entry["ci95"][1]
+    assert len(entry["per_episode"]) == 2 and sum(entry["per_episode"]) == entry["successes"]
     assert not set(doc["eval_seeds"]["pick_and_place"]) & set(cfg["train_seeds"])      # unseen scenes
     assert len(list((tmp_path / "videos").glob("*.mp4"))) == 4
 

@@ -15,6 +15,11 @@ def test_wilson_reference_values():
     assert wilson(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
 
 
+def test_task_entry_keeps_each_episode_in_order():
+    entry = task_entry([True, False, True])
+    assert entry["successes"] == 2 and entry["per_episode"] == [True, False, True]
+
+
 def test_table_has_the_papers_columns():
     rows = {"image_bc": {"tasks": {"close_box": task_entry([True, False]), "lid_off": task_entry([False])}}}
     text = format_table(rows, ["close_box", "take_off_scale", "lid_off"])
