@@ -43,18 +43,19 @@ from dataengine.build import build  # noqa: E402
 from dataengine.recipe import parse_recipe  # noqa: E402
 from dataengine.shards import atomic_write_bytes  # noqa: E402
 from dataengine.sources.pybullet.tasks import TASKS  # noqa: E402
-from world_model.cli import main as world_model  # noqa: E402
 from world_model.policy.evaluate import REPLAY as REPLAY_ROW  # noqa: E402
 from world_model.policy.table4 import PAPER_TABLE4, PAPER_TASKS, format_table  # noqa: E402
 
 # run folder name -> extra `policy train` arguments; pointnet_id_global is the paper's own ID as written
 # (the pooled-feature head, no change feature, the gripper bit from the points alone), trained and
 # evaluated beside ours as the ablation
-MODELS = {"pointnet_id": ["--model", "pointnet_id"], "image_id": ["--model", "image_id"],
+MODELS = {"pointnet_id": ["--model", "pointnet_id"],
+          "pointnet_id_per_task": ["--model", "pointnet_id", "--per-task"], "image_id": ["--model", "image_id"],
           "image_bc": ["--model", "image_bc"],
           "pointnet_id_global": ["--model", "pointnet_id", "--head", "global", "--no-change", "--no-proprio"]}
 ID_ROW, ID2D_ROW, BC_ROW = "pointnet_id (oracle keyframes)", "image_id (oracle keyframes)", "image_bc"
-PAPER_ROW = {ID_ROW: "4DWM (Ours)", ID2D_ROW: "UniPi*", BC_ROW: "Image-BC"}
+PER_TASK_ROW = "pointnet_id/per-task (oracle keyframes)"
+PAPER_ROW = {ID_ROW: "4DWM (Ours)", PER_TASK_ROW: "4DWM (Ours)", ID2D_ROW: "UniPi*", BC_ROW: "Image-BC"}
 
 
 def demo_recipe(tasks: list[str], demos: int, size: int, seed: int, expert_noise: float = 0.0) -> dict:
@@ -74,6 +75,8 @@ def main(argv=None) -> int:
     ap.add_argument("--demos", type=int, default=50, help="expert demonstrations per task")
     ap.add_argument("--episodes", type=int, default=30, help="evaluation episodes per task")
     ap.add_argument("--steps", type=int, default=8000, help="training steps per model")
+    ap.add_argument("--per-task-steps", type=int, default=3000,
+                    help="training steps of each task's own model (pointnet_id_per_task: one model per task)")
     ap.add_argument("--preset", default="tiny", help="tiny (256 points) | cpu (1024) | paper (8192)")
     ap.add_argument("--noise", type=float, default=0.02,
                     help="relative training noise (the paper's 20 %% is meant for predicted keyframes; with oracle "
@@ -86,7 +89,8 @@ def main(argv=None) -> int:
                     help="`policy train --lead-frames`: also train on the states 1..N frames short of each keyframe "
                          "(0: keyframe states only; docs/policy.md)")
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
-    ap.add_argument("--jobs", type=int, default=2, help="models trained at once (one process and thread each)")
+    ap.add_argument("--jobs", type=int, default=2,
+                    help="processes at once, one thread each: models in training, tasks in evaluation")
     ap.add_argument("--size", type=int, default=64, help="image height and width")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--work", type=Path, default=None, help="keep demos and runs here (default: a temp folder)")
@@ -116,14 +120,11 @@ def run(args, work: Path) -> int:
     if rc:
         return rc
     t0 = time.perf_counter()
-    ev = work / "evaluate.json"
     columns = sorted(args.tasks, key=lambda t: list(PAPER_TASKS).index(t) if t in PAPER_TASKS else len(PAPER_TASKS))
-    rc = world_model(["policy", "evaluate", *runs, "--tasks", *args.tasks, "--episodes", str(args.episodes),
-                      "--seed", str(args.seed), "--json", str(ev), "--videos", str(work / "videos")])
-    if rc:
-        return rc
+    doc = evaluate_all(args, runs, work, columns)
+    if doc is None:
+        return 1
     times["evaluate_s"] = time.perf_counter() - t0
-    doc = json.loads(ev.read_text())
     print("\nMeasured here (success %, 95 % Wilson interval) and the paper's Table 4 (RLBench, 100 episodes):")
     paper_rows = {f"paper: {name}": {"tasks": {t: {"success_rate": v / 100} for t, v in row.items()
                                                if t in args.tasks}}
@@ -142,53 +143,119 @@ def run(args, work: Path) -> int:
     return 0
 
 
-def train_command(args, data: Path, out: Path, model: str) -> list[str]:
-    return [sys.executable, "-m", "world_model.cli", "policy", "train", str(data), *MODELS[model], "--out", str(out),
-            "--preset", args.preset, "--max-steps", str(args.steps), "--seed", str(args.seed),
-            "--noise", str(args.noise), "--lead-frames", str(args.lead_frames), "--overwrite"]
+def train_jobs(args, work: Path) -> list[tuple[str, list[str]]]:
+    """(label, `policy train` command) per training process, the longest first: one per model, the
+    per-task model's tasks split over `--jobs` processes (each loads its tasks' demos only)."""
+    jobs = []
+    for model in args.models:
+        if "--per-task" not in MODELS[model]:
+            jobs.append((args.steps * (1 if model.startswith("pointnet") else 0.25), model, None))
+            continue
+        for k in range(args.jobs):
+            chunk = args.tasks[k::args.jobs]
+            if chunk:
+                jobs.append((args.per_task_steps * len(chunk), f"{model}_{k}", chunk))
+    return [(label, train_command(args, work, label, tasks)) for _, label, tasks in sorted(jobs, key=lambda j: -j[0])]
+
+
+def train_command(args, work: Path, label: str, tasks: list[str] | None) -> list[str]:
+    model = label if tasks is None else label.rsplit("_", 1)[0]
+    steps = args.steps if tasks is None else args.per_task_steps
+    return [sys.executable, "-m", "world_model.cli", "policy", "train", str(work / "demos"), *MODELS[model],
+            "--out", str(work / f"run_{model}"), "--preset", args.preset, "--max-steps", str(steps),
+            "--seed", str(args.seed), "--noise", str(args.noise), "--lead-frames", str(args.lead_frames),
+            "--overwrite", *(["--tasks", *tasks] if tasks else [])]
 
 
 def child_env() -> dict:
-    """One thread per training process; this checkout importable (as the benchmark itself is)."""
+    """One thread per process; this checkout importable (as the benchmark itself is)."""
     path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
     return {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": path}
 
 
+def run_logged(command: list[str], log: Path) -> int:
+    with open(log, "wb") as f:
+        return subprocess.run(command, stdout=f, stderr=subprocess.STDOUT, env=child_env()).returncode
+
+
 def train_all(args, data: Path, work: Path, times: dict) -> int:
-    """`policy train` per model, `--jobs` at a time (each a process with one thread: the training is
-    deterministic per seed either way), the longest first; each one's output in WORK/train_MODEL.log."""
-    def train(model: str) -> int:
+    """`policy train` per job, `--jobs` at a time (each a process with one thread: the training is
+    deterministic per seed either way); each one's output in WORK/train_LABEL.log."""
+    def train(job) -> int:
+        label, command = job
         t0 = time.perf_counter()
-        log = work / f"train_{model}.log"
-        with open(log, "wb") as f:
-            rc = subprocess.run(train_command(args, data, work / f"run_{model}", model), stdout=f,
-                                stderr=subprocess.STDOUT, env=child_env()).returncode
-        times[f"train_{model}_s"] = time.perf_counter() - t0
-        print(f"trained {model} in {times[f'train_{model}_s'] / 60:.1f} min (rc {rc}; log {log})", flush=True)
+        rc = run_logged(command, work / f"train_{label}.log")
+        times[f"train_{label}_s"] = time.perf_counter() - t0
+        print(f"trained {label} in {times[f'train_{label}_s'] / 60:.1f} min (rc {rc}; log "
+              f"{work / f'train_{label}.log'})", flush=True)
         return rc
 
-    print(f"training {', '.join(args.models)}, {args.jobs} at a time; logs in {work}/train_*.log", flush=True)
+    jobs = train_jobs(args, work)
+    print(f"training {', '.join(j[0] for j in jobs)}, {args.jobs} at a time; logs in {work}/train_*.log", flush=True)
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        codes = list(pool.map(train, args.models))
+        codes = list(pool.map(train, jobs))
     return next((rc for rc in codes if rc), 0)
 
 
+def evaluate_all(args, runs: list[str], work: Path, tasks: list[str]) -> dict | None:
+    """`policy evaluate` of every run, one process per task, `--jobs` at a time (a task's episodes
+    are the same whichever process runs them: seeds and rollouts depend on the task and episode
+    only); their JSONs merged into WORK/evaluate.json. None when one failed (its log says why)."""
+    start, done = time.perf_counter(), []
+
+    def one(task: str) -> int:
+        out = work / f"evaluate_{task}.json"
+        rc = run_logged([sys.executable, "-m", "world_model.cli", "policy", "evaluate", *runs, "--tasks", task,
+                         "--episodes", str(args.episodes), "--seed", str(args.seed), "--json", str(out),
+                         "--videos", str(work / "videos")], work / f"evaluate_{task}.log")
+        done.append(task)
+        wall = time.perf_counter() - start
+        wins = ("  ".join(f"{row.split(' ')[0]} {e['tasks'][task]['successes']}/{e['tasks'][task]['episodes']}"
+                          for row, e in json.loads(out.read_text())["policies"].items()) if rc == 0 else "")
+        print(f"[{len(done)}/{len(tasks)} tasks] {task} (rc {rc}) {wins}  ETA "
+              f"{wall / len(done) * (len(tasks) - len(done)) / 60:.0f} min", flush=True)
+        return rc
+
+    print(f"evaluating {len(tasks)} tasks x {args.episodes} episodes, {args.jobs} tasks at a time; logs in "
+          f"{work}/evaluate_*.log", flush=True)
+    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        if any(list(pool.map(one, tasks))):
+            return None
+    return merge_evaluations([json.loads((work / f"evaluate_{t}.json").read_text()) for t in tasks], work)
+
+
+def merge_evaluations(docs: list[dict], work: Path) -> dict:
+    merged = {"policies": {}, "future_keyframes": docs[0]["future_keyframes"], "eval_seeds": {},
+              "episodes": docs[0]["episodes"]}
+    for d in docs:
+        for row, entry in d["policies"].items():
+            merged["policies"].setdefault(row, {"tasks": {}})["tasks"].update(entry["tasks"])
+        merged["eval_seeds"].update(d["eval_seeds"])
+    atomic_write_bytes(work / "evaluate.json", json.dumps(merged, indent=1).encode())
+    return merged
+
+
 def check_targets(rows: dict, tasks: list[str]) -> dict:
-    """The issue's targets as they came out: the 4D ID at >= 90 % of the keyframe replay's success
-    on each task, and the ordering 4D ID > 2D ID > Image-BC on average."""
+    """The issue's targets as they came out: a 4D ID (the shared model and the per-task ones, each
+    where measured) at >= 90 % of the keyframe replay's success on each task, and the ordering
+    4D ID > 2D ID > Image-BC on average (the shared models: trained alike)."""
     def rate(row, t):
         return rows[row]["tasks"][t]["success_rate"] if row in rows else None
 
-    per_task = {t: {"replay": rate(REPLAY_ROW, t), "id4d": rate(ID_ROW, t)} for t in tasks}
-    for v in per_task.values():
-        v["met"] = None if None in v.values() else v["id4d"] >= 0.9 * v["replay"]
-    means = {row: sum(rate(row, t) for t in tasks) / len(tasks) for row in (ID_ROW, ID2D_ROW, BC_ROW) if row in rows}
-    ordered = len(means) == 3 and means[ID_ROW] > means[ID2D_ROW] > means[BC_ROW]
-    lines = [f"target 4D ID >= 90 % of replay: met on {sum(bool(v['met']) for v in per_task.values())} of "
-             f"{len(tasks)} tasks" + "".join(f"; not on {t} ({v['id4d']:.2f} vs {v['replay']:.2f})"
-                                             for t, v in per_task.items() if v["met"] is False),
-             "mean success: " + ", ".join(f"{k} {v:.2f}" for k, v in means.items())
-             + f" -> ordering 4D ID > 2D ID > Image-BC {'holds' if ordered else 'does not hold'}"]
+    per_task, lines = {}, []
+    for row in (ID_ROW, PER_TASK_ROW):
+        if row not in rows:
+            continue
+        met = {t: rate(row, t) >= 0.9 * rate(REPLAY_ROW, t) for t in tasks}
+        per_task[row] = {t: {"replay": rate(REPLAY_ROW, t), "id4d": rate(row, t), "met": met[t]} for t in tasks}
+        lines.append(f"target {row.split(' ')[0]} >= 90 % of replay: met on {sum(met.values())} of {len(tasks)} tasks"
+                     + "".join(f"; not on {t} ({rate(row, t):.2f} vs {rate(REPLAY_ROW, t):.2f})"
+                               for t in tasks if not met[t]))
+    means = {row: sum(rate(row, t) for t in tasks) / len(tasks)
+             for row in (ID_ROW, PER_TASK_ROW, ID2D_ROW, BC_ROW) if row in rows}
+    ordered = all(r in means for r in (ID_ROW, ID2D_ROW, BC_ROW)) and means[ID_ROW] > means[ID2D_ROW] > means[BC_ROW]
+    lines.append("mean success: " + ", ".join(f"{k} {v:.2f}" for k, v in means.items())
+                 + f" -> ordering 4D ID > 2D ID > Image-BC {'holds' if ordered else 'does not hold'}")
     return {"per_task": per_task, "means": means, "ordering_holds": ordered, "lines": lines}
 
 

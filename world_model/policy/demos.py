@@ -42,10 +42,13 @@ class Demo:
     leads: list[list[State]] = field(default_factory=list)
 
 
-def load_demos(data, cameras: list[str], max_demos: int | None = None, lead_frames: int = 0) -> list[Demo]:
+def load_demos(data, cameras: list[str], max_demos: int | None = None, lead_frames: int = 0,
+               tasks: list[str] | None = None) -> list[Demo]:
     """Every complete episode of `data` (a dataset folder or anything open_dataset takes) that has
     all `cameras`; InputError naming the dataset when none has, or a sample lacks actions.
-    `lead_frames`: also read the states up to that many frames before each keyframe (Demo.leads)."""
+    `lead_frames`: also read the states up to that many frames before each keyframe (Demo.leads).
+    `tasks`: only the episodes of these tasks (the samples' meta `extra.task`); InputError naming
+    any task without an episode."""
     from dataengine import open_dataset
 
     common = dict(modalities=["rgb", "depth"], with_meta=True)
@@ -53,7 +56,7 @@ def load_demos(data, cameras: list[str], max_demos: int | None = None, lead_fram
               if it["camera"] in cameras}
     by_episode: dict[str, dict] = {}
     for it in open_dataset(data, keyframes_only=True, **common):
-        if it["camera"] in cameras:
+        if it["camera"] in cameras and (tasks is None or _task_of(it) in tasks):
             by_episode.setdefault(it["episode_id"], {})[it["camera"]] = it
     demos = []
     for eid, cams in sorted(by_episode.items()):
@@ -62,7 +65,11 @@ def load_demos(data, cameras: list[str], max_demos: int | None = None, lead_fram
         if max_demos is not None and len(demos) >= max_demos:
             break
     if not demos:
-        raise InputError(f"{data}: no episode has keyframes for all of the cameras {cameras}")
+        raise InputError(f"{data}: no episode has keyframes for all of the cameras {cameras}"
+                         + (f" among the tasks {tasks}" if tasks is not None else ""))
+    lacking = sorted(set(tasks or []) - {d.task for d in demos})
+    if lacking and max_demos is None:
+        raise InputError(f"{data}: no episode of the task(s) {lacking} (it has {sorted({d.task for d in demos})})")
     if lead_frames > 0:
         _add_leads(data, cameras, demos, lead_frames, common)
     return demos
@@ -93,6 +100,10 @@ def _add_leads(data, cameras: list[str], demos: list[Demo], n: int, common: dict
     missing = [d.episode_id for d in demos if not d.leads]
     if missing:
         raise InputError(f"{data}: episode {missing[0]} has keyframes but no whole clip for all of {cameras}")
+
+
+def _task_of(item: dict) -> str:
+    return str(json.loads(item["meta"]).get("extra", {}).get("task", ""))
 
 
 def _lead_frames(frames: list[int], j: int, n: int) -> list[int]:

@@ -21,7 +21,6 @@ from dataengine.errors import InputError
 from .oracle import record_expert
 from .recordings import save_rrd, save_video
 from .rollout import rollout
-from .run_folder import LoadedPolicy
 from .table4 import task_entry
 
 EVAL_SEED_BASE = 900_000_000      # evaluation scenes: far from the small seeds tests and recipes use
@@ -46,16 +45,18 @@ class Results:
     seeds: dict[str, list[int]] = field(default_factory=dict)
 
 
-def row_name(policy: LoadedPolicy) -> str:
+def row_name(policy) -> str:
     return f"{policy.name} (oracle keyframes)" if policy.needs_future else policy.name
 
 
-def evaluate(policies: list[LoadedPolicy], cfg: EvalConfig) -> Results:
+def evaluate(policies: list, cfg: EvalConfig) -> Results:
+    """`policies`: LoadedPolicy or PerTaskPolicy (per_task.py) each; one table row per policy."""
     import gymnasium as gym
 
     import dataengine.envs  # noqa: F401  (registers the ids)
 
     view = _common_view(policies)
+    _check_rows(policies, cfg.tasks)
     used = set().union(*[set(p.config.get("train_seeds", [])) for p in policies])
     res = Results(rows={REPLAY: {"tasks": {}}, **{row_name(p): {"tasks": {}} for p in policies}})
     total, done, start = len(cfg.tasks) * cfg.episodes, 0, time.perf_counter()
@@ -66,7 +67,7 @@ def evaluate(policies: list[LoadedPolicy], cfg: EvalConfig) -> Results:
         res.seeds[task] = []
         for e, oracle in enumerate(_oracles(task, cfg, view, used)):
             res.seeds[task].append(oracle.attempt_seed)
-            for name, policy in [(REPLAY, None)] + [(row_name(p), p) for p in policies]:
+            for name, policy in [(REPLAY, None)] + [(row_name(p), p.for_task(task)) for p in policies]:
                 rng = np.random.default_rng([cfg.seed, e])
                 keep = cfg.videos is not None or cfg.rrd is not None
                 r = rollout(env, oracle, policy, rng, keep_frames=keep)
@@ -83,7 +84,20 @@ def evaluate(policies: list[LoadedPolicy], cfg: EvalConfig) -> Results:
     return res
 
 
-def _common_view(policies: list[LoadedPolicy]) -> dict:
+def _check_rows(policies: list, tasks: list[str]) -> None:
+    """Before any episode: one row per policy (two runs of the same name would share one), and a
+    model for every task (a per-task run may lack one)."""
+    names = [row_name(p) for p in policies]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise InputError(f"the runs give the same table row {twice} (the same model and options twice); "
+                         "evaluate them separately")
+    for p in policies:
+        for task in tasks:
+            p.for_task(task)
+
+
+def _common_view(policies: list) -> dict:
     """The cameras and image size every policy was trained on (one oracle recording serves all)."""
     views = {(tuple(p.config["cameras"]), p.config["height"], p.config["width"]) for p in policies}
     if len(views) > 1:

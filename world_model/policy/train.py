@@ -1,6 +1,8 @@
 """`world-model policy train DATA --model pointnet_id|image_bc|image_id --out RUN [--max-steps N]
-[--seed S] [--lead-frames N]`: a policy from the keyframes of a dataset's episodes (demos.py), written
-as RUN/config.json and a safetensors checkpoint (run_folder.py).
+[--seed S] [--lead-frames N] [--tasks T ...] [--per-task]`: a policy from the keyframes of a dataset's
+episodes (demos.py), written as RUN/config.json and a safetensors checkpoint (run_folder.py).
+`--tasks` trains on those tasks' episodes only; `--per-task` trains one model per task instead of one
+shared by all, RUN/<task>/ each (per_task.py: `policy evaluate RUN` acts with the task's own model).
 The same data, config and seed give the same weights."""
 
 from __future__ import annotations
@@ -46,6 +48,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--max-demos", type=int, default=None, help="use at most this many episodes")
+    p.add_argument("--tasks", nargs="+", default=None, help="train on these tasks' episodes only (default: all)")
+    p.add_argument("--per-task", action="store_true",
+                   help="one model per task, each on its task's episodes alone, in RUN/<task>/ (--max-steps each); "
+                        "the default is one model shared by all tasks")
     p.add_argument("--lead-frames", type=int, default=2,
                    help="also train on the states this many clip frames before each keyframe (the arm still "
                         "short of it), paired with the next keyframe and its action (training.pairs_of; ID models "
@@ -77,22 +83,39 @@ def _check(args) -> None:
         raise InputError(f"--points must be at least 1, got {args.points}")
     if not args.noise >= 0:
         raise InputError(f"--noise must be >= 0 (a fraction: 0.2 = 20 %), got {args.noise}")
-    if (args.out / "checkpoints").exists() and not args.overwrite:
+    if _holds_run(args.out) and not args.overwrite:
         raise InputError(f"{args.out}: already holds a run (give --overwrite to replace it)")
     if not Path(args.data).exists() and "://" not in str(args.data):
         raise InputError(f"{args.data}: no such dataset")
+
+
+def _holds_run(out: Path) -> bool:
+    return out.is_dir() and any((d / "checkpoints").exists() for d in [out, *out.iterdir()] if d.is_dir())
 
 
 def run(args) -> int:
     _check(args)
     cfg = policy_config(args)
     try:
-        demos = load_demos(str(args.data), list(args.cameras), args.max_demos, args.lead_frames)
+        demos = load_demos(str(args.data), list(args.cameras), args.max_demos, args.lead_frames, args.tasks)
     except (ValueError, OSError) as exc:
         raise InputError(f"{args.data}: cannot read demonstrations: {exc}") from None
     import torch
 
     torch.set_num_threads(max(1, args.threads))
+    if not args.per_task:
+        train_one(args, cfg, demos, args.out)
+        return 0
+    tasks = sorted({d.task for d in demos})
+    for i, task in enumerate(tasks):
+        if not args.quiet:
+            print(f"[{i + 1}/{len(tasks)}] {task}")
+        train_one(args, cfg, [d for d in demos if d.task == task], args.out / task)
+    return 0
+
+
+def train_one(args, cfg: dict, demos: list, out: Path) -> None:
+    """One model on `demos`, from `args.seed`, saved as the run folder `out`."""
     seed_everything(args.seed)
     model = make_policy(cfg)
     pairs = pairs_of(demos, with_future=bool(model.needs_future))
@@ -112,7 +135,6 @@ def run(args) -> int:
                         "lead_frames": args.lead_frames,
                         "episodes": len(demos)},
               "train_seeds": sorted({int(d.attempt_seed) for d in demos if d.attempt_seed is not None})}
-    folder = save_run(args.out, tc.steps, model, config, history)
+    folder = save_run(out, tc.steps, model, config, history)
     if not args.quiet:
         print(f"loss {history[0]['loss']:.4f} -> {history[-1]['loss']:.4f}; checkpoint {folder}")
-    return 0

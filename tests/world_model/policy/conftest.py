@@ -34,3 +34,20 @@ def pick_demos(tmp_path_factory):
     out = tmp_path_factory.mktemp("policy") / "pick"
     build(parse_recipe(recipe, "test"), out, progress=False)
     return out
+
+
+@pytest.fixture(scope="session")
+def two_task_demos(tmp_path_factory):
+    """One expert episode each of pick_and_place and push_button, front camera at 32x32."""
+    from dataengine.build import build
+    from dataengine.recipe import parse_recipe
+
+    recipe = {"name": "two", "seed": 5, "splits": {"train": 1.0},
+              "sources": [{"name": "panda", "type": "pybullet", "episodes": 2,
+                           "params": {"tasks": ["pick_and_place", "push_button"], "cameras": ["front"],
+                                      "height": 32, "width": 32, "max_frames": 1000, "normals": "none",
+                                      "randomization": {"distractors": False}}}],
+              "shards": {"max_samples": 8, "episodes_per_task": 2}, "executor": {"workers": 0}}
+    out = tmp_path_factory.mktemp("policy") / "two"
+    build(parse_recipe(recipe, "test"), out, progress=False)
+    return out
