@@ -1,7 +1,8 @@
-"""`world-model policy evaluate RUN [RUN ...] --tasks ... --episodes N --json OUT [--videos DIR |
---rrd DIR]`: closed-loop success per task (95 % Wilson intervals) in the Gymnasium environments on
-seeds no training episode used, beside the replay of the expert's keyframe actions, printed in the
-paper's Table 4 layout. The inverse dynamics models are fed oracle future keyframes (evaluate.py)."""
+"""`world-model policy evaluate RUN [RUN ...] [--ensemble RUN RUN ...] --tasks ... --episodes N --json OUT
+[--videos DIR | --rrd DIR]`: closed-loop success per task (95 % Wilson intervals) in the Gymnasium
+environments on seeds no training episode used, beside the replay of the expert's keyframe actions,
+printed in the paper's Table 4 layout. The inverse dynamics models are fed oracle future keyframes
+(evaluate.py). Each `--ensemble` group of runs is one more policy, their outputs averaged (ensemble.py)."""
 
 from __future__ import annotations
 
@@ -19,7 +20,10 @@ from .text import InstructionEmbedder
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("runs", nargs="+", type=Path, help="policy run folder(s) (world-model policy train)")
+    p.add_argument("runs", nargs="*", type=Path, help="policy run folder(s) (world-model policy train)")
+    p.add_argument("--ensemble", nargs="+", type=Path, action="append", default=[], metavar="RUN",
+                   help="these runs (one model, different training seeds) as one policy, outputs averaged; "
+                        "give the option again for another ensemble")
     p.add_argument("--tasks", nargs="+", default=None, help="tasks (default: those the runs were trained on)")
     p.add_argument("--episodes", type=int, default=10, help="episodes per task")
     p.add_argument("--seed", type=int, default=0, help="picks the evaluation seeds")
@@ -39,6 +43,15 @@ def _tasks(args, policies) -> list[str]:
     return tasks
 
 
+def _ensemble(members: list):
+    from .ensemble import EnsemblePolicy
+    from .run_folder import LoadedPolicy
+
+    if not all(isinstance(m, LoadedPolicy) for m in members):
+        raise InputError("--ensemble: each run must be one model (not a per-task run folder)")
+    return EnsemblePolicy(members)
+
+
 def run(args) -> int:
     if args.episodes < 1:
         raise InputError(f"--episodes must be at least 1, got {args.episodes}")
@@ -46,7 +59,10 @@ def run(args) -> int:
 
     torch.set_num_threads(1)          # small models: thread waits on a busy machine cost more than they give
     embed = InstructionEmbedder()
+    if not args.runs and not args.ensemble:
+        raise InputError("give a policy run folder (or --ensemble RUN RUN ...)")
     policies = [load_policy(r, embed) for r in args.runs]
+    policies += [_ensemble([load_policy(r, embed) for r in group]) for group in args.ensemble]
     tasks = _tasks(args, policies)
     res = evaluate(policies, EvalConfig(tasks, args.episodes, args.seed, args.videos, args.rrd,
                                         progress=not args.quiet))
@@ -54,7 +70,9 @@ def run(args) -> int:
     print(f"({args.episodes} episodes per task; {ORACLE_NOTE})")
     if args.json is not None:
         doc = {"policies": res.rows, "future_keyframes": ORACLE_NOTE, "episodes": args.episodes,
-               "runs": {str(r): p.name for r, p in zip(args.runs, policies)}, "eval_seeds": res.seeds}
+               "runs": {**{str(r): p.name for r, p in zip(args.runs, policies)},
+                        **{",".join(map(str, g)): p.name for g, p in zip(args.ensemble, policies[len(args.runs):])}},
+               "eval_seeds": res.seeds}
         args.json.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(args.json, json.dumps(doc, indent=1).encode())
     return 0
