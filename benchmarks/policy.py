@@ -89,6 +89,9 @@ def main(argv=None) -> int:
                     help="`policy train --lead-frames`: also train on the states 1..N frames short of each keyframe "
                          "(0: keyframe states only; docs/policy.md)")
     ap.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
+    ap.add_argument("--ensemble", type=int, default=0,
+                    help="also evaluate pointnet_id as an ensemble of this many training seeds (--seed, --seed + 1, "
+                         "...; the row pointnet_id/ensemble-N; 0: none)")
     ap.add_argument("--jobs", type=int, default=2,
                     help="processes at once, one thread each: models in training, tasks in evaluation")
     ap.add_argument("--size", type=int, default=64, help="image height and width")
@@ -98,6 +101,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.jobs < 1:
         ap.error(f"--jobs must be >= 1, got {args.jobs}")
+    if args.ensemble and ("pointnet_id" not in args.models or args.ensemble < 2):
+        ap.error("--ensemble N needs N >= 2 and pointnet_id among --models (its first member)")
     missing = [t for t in PAPER_TASKS if t not in TASKS]
     if missing:
         print(f"note: no PyBullet analogue of {missing} yet; those columns stay empty")
@@ -115,7 +120,7 @@ def run(args, work: Path) -> int:
     build(parse_recipe(recipe, "policy benchmark"),
           data, overwrite=args.work is None, progress=True)
     times["build_s"] = time.perf_counter() - t0
-    runs = [str(work / f"run_{model}") for model in args.models]
+    runs = evaluate_policies(args, work)
     rc = train_all(args, data, work, times)
     if rc:
         return rc
@@ -145,26 +150,44 @@ def run(args, work: Path) -> int:
 
 def train_jobs(args, work: Path) -> list[tuple[str, list[str]]]:
     """(label, `policy train` command) per training process, the longest first: one per model, the
-    per-task model's tasks split over `--jobs` processes (each loads its tasks' demos only)."""
+    per-task model's tasks split over `--jobs` processes (each loads its tasks' demos only), and the
+    ensemble's further training seeds of pointnet_id (its first member is pointnet_id itself)."""
     jobs = []
     for model in args.models:
         if "--per-task" not in MODELS[model]:
-            jobs.append((args.steps * (1 if model.startswith("pointnet") else 0.25), model, None))
+            jobs.append((args.steps * (1 if model.startswith("pointnet") else 0.25), model,
+                         train_command(args, work, model, f"run_{model}")))
             continue
         for k in range(args.jobs):
             chunk = args.tasks[k::args.jobs]
             if chunk:
-                jobs.append((args.per_task_steps * len(chunk), f"{model}_{k}", chunk))
-    return [(label, train_command(args, work, label, tasks)) for _, label, tasks in sorted(jobs, key=lambda j: -j[0])]
+                jobs.append((args.per_task_steps * len(chunk), f"{model}_{k}",
+                             train_command(args, work, model, f"run_{model}", tasks=chunk)))
+    for seed in ensemble_seeds(args)[1:]:
+        jobs.append((args.steps, f"pointnet_id_seed{seed}",
+                     train_command(args, work, "pointnet_id", f"run_pointnet_id_seed{seed}", seed=seed)))
+    return [(label, command) for _, label, command in sorted(jobs, key=lambda j: -j[0])]
 
 
-def train_command(args, work: Path, label: str, tasks: list[str] | None) -> list[str]:
-    model = label if tasks is None else label.rsplit("_", 1)[0]
+def ensemble_seeds(args) -> list[int]:
+    return [args.seed + i for i in range(args.ensemble)] if args.ensemble > 1 else []
+
+
+def train_command(args, work: Path, model: str, out: str, tasks: list[str] | None = None,
+                  seed: int | None = None) -> list[str]:
     steps = args.steps if tasks is None else args.per_task_steps
     return [sys.executable, "-m", "world_model.cli", "policy", "train", str(work / "demos"), *MODELS[model],
-            "--out", str(work / f"run_{model}"), "--preset", args.preset, "--max-steps", str(steps),
-            "--seed", str(args.seed), "--noise", str(args.noise), "--lead-frames", str(args.lead_frames),
-            "--overwrite", *(["--tasks", *tasks] if tasks else [])]
+            "--out", str(work / out), "--preset", args.preset, "--max-steps", str(steps),
+            "--seed", str(args.seed if seed is None else seed), "--noise", str(args.noise),
+            "--lead-frames", str(args.lead_frames), "--overwrite", *(["--tasks", *tasks] if tasks else [])]
+
+
+def evaluate_policies(args, work: Path) -> list[str]:
+    """`policy evaluate`'s policy arguments: every model's run, then the ensemble of pointnet_id's seeds."""
+    runs = [str(work / f"run_{model}") for model in args.models]
+    members = [str(work / ("run_pointnet_id" if s == args.seed else f"run_pointnet_id_seed{s}"))
+               for s in ensemble_seeds(args)]
+    return runs + (["--ensemble", *members] if members else [])
 
 
 def child_env() -> dict:
@@ -236,14 +259,15 @@ def merge_evaluations(docs: list[dict], work: Path) -> dict:
 
 
 def check_targets(rows: dict, tasks: list[str]) -> dict:
-    """The issue's targets as they came out: a 4D ID (the shared model and the per-task ones, each
-    where measured) at >= 90 % of the keyframe replay's success on each task, and the ordering
+    """The issue's targets as they came out: a 4D ID (the shared model, the per-task ones and the
+    ensemble, each where measured) at >= 90 % of the keyframe replay's success on each task, and the ordering
     4D ID > 2D ID > Image-BC on average (the shared models: trained alike)."""
     def rate(row, t):
         return rows[row]["tasks"][t]["success_rate"] if row in rows else None
 
     per_task, lines = {}, []
-    for row in (ID_ROW, PER_TASK_ROW):
+    id_rows = [ID_ROW, PER_TASK_ROW] + [r for r in rows if r.startswith("pointnet_id/ensemble-")]
+    for row in id_rows:
         if row not in rows:
             continue
         met = {t: rate(row, t) >= 0.9 * rate(REPLAY_ROW, t) for t in tasks}
@@ -252,7 +276,7 @@ def check_targets(rows: dict, tasks: list[str]) -> dict:
                      + "".join(f"; not on {t} ({rate(row, t):.2f} vs {rate(REPLAY_ROW, t):.2f})"
                                for t in tasks if not met[t]))
     means = {row: sum(rate(row, t) for t in tasks) / len(tasks)
-             for row in (ID_ROW, PER_TASK_ROW, ID2D_ROW, BC_ROW) if row in rows}
+             for row in (*id_rows, ID2D_ROW, BC_ROW) if row in rows}
     ordered = all(r in means for r in (ID_ROW, ID2D_ROW, BC_ROW)) and means[ID_ROW] > means[ID2D_ROW] > means[BC_ROW]
     lines.append("mean success: " + ", ".join(f"{k} {v:.2f}" for k, v in means.items())
                  + f" -> ordering 4D ID > 2D ID > Image-BC {'holds' if ordered else 'does not hold'}")
