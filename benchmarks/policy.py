@@ -1,27 +1,29 @@
 """Policies on the PyBullet tasks, closed loop, in the paper's Table 4 layout (issue 17).
 
-    python benchmarks/policy.py [--tasks ...] [--demos 50] [--episodes 30] [--steps 8000] [--json PATH]
+    python benchmarks/policy.py [--tasks ...] [--demos 50] [--episodes 30] [--steps 8000]
+        [--per-task-steps 3000] [--ensemble N] [--jobs 2] [--json PATH]
 
 Builds `--demos` expert demonstrations per task with the PyBullet source (front + overhead
 cameras, 64x64, every frame kept so keyframes are the expert's own, `--expert-noise` 5 mm of DART
-noise injection: docs/pybullet.md), trains the policies
-(`world-model policy train`: pointnet_id, image_id, image_bc and the paper's ID as written,
-pointnet_id --head global --no-change --no-proprio) on all tasks together, and evaluates
-them closed loop (`world-model policy evaluate`) on `--episodes` unseen seeds per task, beside
-the replay of the expert's own keyframe actions in the same scenes (the executor's ceiling).
-The inverse dynamics models get oracle future keyframes (the expert's, not world-model
-predictions). Prints the table next to the paper's Table 4 and writes
-`{"policies": {name: {"tasks": {task: {"success_rate": .., "episodes": ..}}}}, "targets": ..., "paper": ...,
-"config": ...}`, `targets` saying per task whether the 4D ID reached 90 % of the replay.
+noise injection: docs/pybullet.md), trains the policies (`world-model policy train`: pointnet_id
+shared by all tasks, pointnet_id one model per task (`--per-task`), image_id, image_bc and the
+paper's ID as written, pointnet_id --head global --no-change --no-proprio; with `--ensemble N`, N - 1
+more training seeds of pointnet_id), and evaluates them closed loop (`world-model policy evaluate`,
+one process per task) on `--episodes` unseen seeds per task, beside the replay of the expert's own
+keyframe actions in the same scenes (the executor's ceiling). The inverse dynamics models get
+oracle future keyframes (the expert's, not world-model predictions). Prints the table next to the
+paper's Table 4 and writes `{"policies": {name: {"tasks": {task: {"success_rate": .., "episodes":
+..}}}}, "targets": ..., "paper": ..., "config": ...}`, `targets` saying per task whether each 4D ID
+row reached 90 % of the replay.
 
-Sizing, measured on the 2-core machine: building ~1.5 s per demo with 2 workers, training the
-tiny preset ~6 steps/s (pointnet_id) to 20-35 steps/s (the others), `--jobs 2` models at once (one
-core each), evaluating ~6.4 episodes per minute (expert + 5 rollouts). The defaults (nine tasks, 450
-demos, 4 x 8000 steps, 270 episodes): build 11.6 + training 21 wall (pointnet_id's own; the other
-three 17 one after another on the other core) + evaluation 42: 75 minutes, inside the issue's 2
-hours. 50 demos, not 30: open drawer, open jar, put knife and sweep each gained 1-2 of 30 episodes
-(docs/policy.md). 30 episodes per task, not 10: at 10, one failure more or less
-moves a task across the 90 % target (the Wilson interval of 9/10 is 60-98 %).
+Sizing, measured on the 2-core machine (docs/policy.md): building ~1 s per demo with 2 workers;
+training the tiny preset ~10 steps/s (pointnet_id) to 30-60 steps/s (the others), `--jobs 2`
+processes at once (one core each); evaluating ~10 episodes per minute per process (the expert, the replay
+and five policies each). The defaults (nine tasks, 450 demos, 4 x 8000 + 9 x 3000 steps, 270 episodes): build 7.0 +
+training 33.5 wall + evaluation 13.8 = 54 minutes, inside the issue's 2 hours (`--ensemble 3` adds
+about 2 x 13 CPU minutes of training). 50 demos, not 30: open drawer, open jar, put knife and sweep
+each gained 1-2 of 30 episodes. 30 episodes per task, not 10: at 10, one failure more or less moves a
+task across the 90 % target (the Wilson interval of 9/10 is 60-98 %).
 """
 
 from __future__ import annotations
