@@ -10,6 +10,8 @@
     states.py        views -> point cloud (background/floor removed) and images; training noise
     demos.py         demonstrations (frame 0 + keyframes, actions) from shards via open_dataset
     training.py      the training loop;  run_folder.py  run folders, checkpoints, load_policy
+    per_task.py      one model per task (`train --per-task`) acting as one policy; load_run
+    ensemble.py      several training seeds of one model acting as one policy (`evaluate --ensemble`)
     train.py         `world-model policy train`
     oracle.py        the expert's recorded keyframes for an evaluation seed (oracle futures)
     rollout.py       one closed-loop episode;  evaluate.py  all tasks x episodes x policies

@@ -14,7 +14,7 @@ from dataengine.errors import InputError
 from dataengine.shards import atomic_write_bytes
 
 from .evaluate import ORACLE_NOTE, EvalConfig, evaluate
-from .run_folder import load_policy
+from .per_task import load_run
 from .table4 import format_table
 from .text import InstructionEmbedder
 
@@ -61,8 +61,8 @@ def run(args) -> int:
     embed = InstructionEmbedder()
     if not args.runs and not args.ensemble:
         raise InputError("give a policy run folder (or --ensemble RUN RUN ...)")
-    policies = [load_policy(r, embed) for r in args.runs]
-    policies += [_ensemble([load_policy(r, embed) for r in group]) for group in args.ensemble]
+    policies = [load_run(r, embed) for r in args.runs]
+    policies += [_ensemble([load_run(r, embed) for r in group]) for group in args.ensemble]
     tasks = _tasks(args, policies)
     res = evaluate(policies, EvalConfig(tasks, args.episodes, args.seed, args.videos, args.rrd,
                                         progress=not args.quiet))

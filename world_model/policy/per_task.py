@@ -12,8 +12,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dataengine.errors import InputError
+from dataengine.models.checkpoint import latest_checkpoint
 
-from .run_folder import LoadedPolicy
+from .run_folder import LoadedPolicy, load_policy
+from .text import InstructionEmbedder
 
 
 @dataclass
@@ -43,12 +45,23 @@ class PerTaskPolicy:
         return self.policies[task]
 
 
-def load_per_task(run: Path, subruns: list[Path], load) -> PerTaskPolicy:
-    """RUN's sub-runs (`load(folder)` each) as one policy; InputError naming the folder whose model
-    is not a single task's, or when the sub-runs differ in model, cameras or image size."""
+def load_run(run: Path, embed: InstructionEmbedder | None = None) -> LoadedPolicy | PerTaskPolicy:
+    """RUN as a policy: its newest checkpoint (run_folder.load_policy), or, where RUN holds no
+    checkpoint but its subfolders do (`policy train --per-task`), one model per task; InputError
+    naming RUN when it holds neither."""
+    run = Path(run)
+    subruns = sorted(d for d in run.iterdir() if d.is_dir() and latest_checkpoint(d)) if run.is_dir() else []
+    if subruns and latest_checkpoint(run) is None:
+        embed = embed or InstructionEmbedder()
+        return load_per_task(run, [load_policy(d, embed) for d in subruns], subruns)
+    return load_policy(run, embed)
+
+
+def load_per_task(run: Path, loaded: list[LoadedPolicy], subruns: list[Path]) -> PerTaskPolicy:
+    """RUN's sub-runs as one policy; InputError naming the folder whose model is not a single
+    task's, or when the sub-runs differ in model, cameras or image size."""
     policies: dict[str, LoadedPolicy] = {}
-    for folder in subruns:
-        p = load(folder)
+    for p, folder in zip(loaded, subruns):
         tasks = p.config.get("tasks", [])
         if len(tasks) != 1:
             raise InputError(f"{folder}: inside a per-task run, but trained on {len(tasks)} tasks ({tasks}), not one")

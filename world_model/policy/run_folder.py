@@ -56,18 +56,11 @@ class LoadedPolicy:
         return self.codec.decode(self.codec.average(out))[0]
 
 
-def load_policy(run: Path, embed: InstructionEmbedder | None = None):
-    """The newest checkpoint of RUN as a policy (a LoadedPolicy), or, where RUN holds no checkpoint
-    but its subfolders do (`policy train --per-task`), one model per task as a PerTaskPolicy;
-    InputError naming RUN when it holds neither."""
+def load_policy(run: Path, embed: InstructionEmbedder | None = None) -> LoadedPolicy:
+    """The newest checkpoint of RUN as a policy; InputError naming RUN when it holds none (a
+    per-task run folder, whose subfolders are runs, is per_task.load_run's)."""
     run = Path(run)
     folder = latest_checkpoint(run) if run.is_dir() else None
-    subruns = sorted(d for d in run.iterdir() if d.is_dir() and latest_checkpoint(d)) if run.is_dir() else []
-    if folder is None and subruns:
-        from .per_task import load_per_task
-
-        embed = embed or InstructionEmbedder()
-        return load_per_task(run, subruns, lambda d: load_policy(d, embed))
     if folder is None:
         raise InputError(f"{run}: not a policy run folder (no checkpoints/latest; train one with "
                          "`world-model policy train DATA --model ... --out RUN`)")

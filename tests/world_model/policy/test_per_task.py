@@ -13,8 +13,7 @@ TINY = ["--model", "pointnet_id", "--preset", "tiny", "--max-steps", "3", "--cam
 
 
 def test_per_task_models_are_the_tasks_own(two_task_demos, tmp_path):
-    from world_model.policy.per_task import PerTaskPolicy
-    from world_model.policy.run_folder import load_policy
+    from world_model.policy.per_task import PerTaskPolicy, load_run
 
     run, alone = tmp_path / "per_task", tmp_path / "alone"
     assert main(["policy", "train", str(two_task_demos), *TINY, "--per-task", "--out", str(run)]) == 0
@@ -26,7 +25,7 @@ def test_per_task_models_are_the_tasks_own(two_task_demos, tmp_path):
     weights = "checkpoints/step-000003/model.safetensors"
     assert (run / "push_button" / weights).read_bytes() == (alone / weights).read_bytes()
     assert (run / "pick_and_place" / weights).read_bytes() != (alone / weights).read_bytes()
-    policy = load_policy(run)
+    policy = load_run(run)
     assert isinstance(policy, PerTaskPolicy) and policy.name == "pointnet_id/per-task"
     assert policy.for_task("push_button").config["tasks"] == ["push_button"]
     assert sorted(policy.config["train_seeds"]) == sorted(sum((c["train_seeds"] for c in configs.values()), []))
