@@ -297,7 +297,7 @@ def to_tensors(out: dict, idx: np.ndarray, key: str, with_meta: bool) -> dict[st
         if name in out:
             arr = torch.from_numpy(np.ascontiguousarray(out[name]))
             item[name] = arr.permute(0, 3, 1, 2) if arr.ndim == 4 else arr[:, None]
-    for name in ("action", "state"):
+    for name in ("action", "state", "ee_pose"):
         if name in meta:
             item[name] = torch.tensor(np.asarray(meta[name], dtype=np.float32)[idx])
     if with_meta:

@@ -13,7 +13,8 @@ predicates, step by step (ManiSkill / Meta-World / RLBench-wrapper conventions).
   that act at the frame rate. Both go through the expert's low-level controller (Runner.step:
   operational-space IK targets, grasp attachment);
 - observations: per chosen camera RGB, metric depth, normals (OpenCV camera frame), K and
-  T_world_cam; the robot state (7 joints, 2 fingers, gripper flag) and a world-frame point cloud
+  T_world_cam; the robot state (7 joints, 2 fingers, gripper flag), the end effector's measured
+  pose `ee_pose` (world <- panda_grasptarget, as the shards store it) and a world-frame point cloud
   of `points` points sampled from all cameras' depth (background beyond `max_range` dropped);
 - `info["success"]`: the task's predicate after every step; reward 1.0 on success (sparse), the
   episode terminates on success and truncates after `max_steps`.
@@ -71,6 +72,7 @@ class PyBulletTaskEnv(gym.Env):
             "T_world_cam": spaces.Box(-np.inf, np.inf, (4, 4), np.float32)})
         return spaces.Dict({"cameras": spaces.Dict({c: cam for c in self.camera_names}),
                             "state": spaces.Box(-np.inf, np.inf, (10,), np.float32),
+                            "ee_pose": spaces.Box(-np.inf, np.inf, (4, 4), np.float32),
                             "points": spaces.Box(-np.inf, np.inf, (self.n_points, 3), np.float32)})
 
     # -- Gymnasium API ---------------------------------------------------------------------------
@@ -129,10 +131,18 @@ class PyBulletTaskEnv(gym.Env):
             near = (depth > 0) & (depth < self.max_range)
             clouds.append(geometry.transform_points(T, geometry.backproject(depth, spec.K)[near]))
         return {"cameras": views, "state": robot.state().astype(np.float32),   # 9 joints + gripper flag
-                "points": self._sample(np.concatenate(clouds))}
+                "ee_pose": _pose_matrix(*robot.ee_pose()), "points": self._sample(np.concatenate(clouds))}
 
     def _sample(self, pts: np.ndarray) -> np.ndarray:
         if len(pts) == 0:
             return np.zeros((self.n_points, 3), np.float32)
         idx = self.np_random.choice(len(pts), self.n_points, replace=len(pts) < self.n_points)
         return pts[idx].astype(np.float32)
+
+
+def _pose_matrix(pos, quat) -> np.ndarray:
+    """[4, 4] float32 world <- end effector from a position and an (x, y, z, w) quaternion (the
+    shards' `ee_pose` convention: the measured `panda_grasptarget` pose)."""
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = Rotation.from_quat(quat).as_matrix(), pos
+    return T.astype(np.float32)

@@ -39,6 +39,13 @@ def test_defaults_yield_every_sample_once_with_documented_fields(built_dataset):
     assert {i["split"] for i in items} == {"train", "val"}
 
 
+def test_ee_pose_comes_per_frame_from_the_metadata(built_dataset):
+    item = next(iter(open_dataset(built_dataset, clip_len=3, clip_start="random", seed=1, with_meta=True)))
+    stored = np.asarray(json.loads(item["meta"])["ee_pose"], np.float32)[item["frame_index"].numpy()]
+    assert item["ee_pose"].dtype == torch.float32 and item["ee_pose"].shape == (3, 4, 4)
+    np.testing.assert_array_equal(item["ee_pose"].numpy(), stored)
+
+
 @pytest.mark.parametrize("world_size, workers", [(1, 2), (2, 1), (2, 2), (3, 2), (5, 1)])
 def test_exact_once_across_ranks_and_workers(built_dataset, world_size, workers):
     seen = []

@@ -3,7 +3,8 @@ and the action stored at each keyframe, read through `open_dataset` (`keyframes_
 the first frame with `clip_len=1`). One sample per camera: cameras are joined by episode id.
 
 Each state keeps the robot's proprioception at its frame (the samples' `state`), where stored, with
-the gripper flag the robot arrived with (`_arrived_gripper` says why).
+the gripper flag the robot arrived with (`_arrived_gripper` says why), and the hand's measured pose
+(the samples' `ee_pose`), where stored.
 A training pair i is (state at keyframe i, state at keyframe i+1, instruction, action at keyframe
 i). The dataset's action at a frame is the waypoint the expert's segment in force ends at, so the
 action at keyframe i is keyframe i+1's commanded pose and gripper (docs/envs.md): executing the
@@ -93,7 +94,7 @@ def _add_leads(data, cameras: list[str], demos: list[Demo], n: int, common: dict
         idx = torch.as_tensor(picks, dtype=torch.long)    # fancy indexing copies: the clip is let go
         clips.setdefault(d.episode_id, {})[it["camera"]] = {
             "rgb": it["rgb"][idx], "depth": it["depth"][idx], "K": it["K"],
-            "T_world_cam": it["T_world_cam"][idx], **({"state": it["state"][idx]} if "state" in it else {})}
+            "T_world_cam": it["T_world_cam"][idx], **{k: it[k][idx] for k in ("state", "ee_pose") if k in it}}
         if len(clips[d.episode_id]) == len(cameras):
             _fill_leads(d, {c: clips[d.episode_id][c] for c in cameras}, n)
             del clips[d.episode_id]                     # done: the copies go with it
@@ -161,6 +162,7 @@ def _arrived_gripper(states: list[State], actions: np.ndarray) -> None:
 def _state(items: dict, t: int) -> State:
     ref = next(iter(items.values()))
     robot = ref["state"][t].numpy().astype(np.float32) if "state" in ref else None
+    hand = ref["ee_pose"][t].numpy().astype(np.float32) if "ee_pose" in ref else None
     return State({c: View(rgb=it["rgb"][t].numpy().transpose(1, 2, 0), depth=it["depth"][t, 0].numpy(),
                           K=it["K"].numpy(), T_world_cam=it["T_world_cam"][t].numpy())
-                  for c, it in items.items()}, robot=robot)
+                  for c, it in items.items()}, robot=robot, hand=hand)

@@ -44,6 +44,9 @@ class State:
     # the robot's proprioception at this moment (the dataset's / environment's `state`: 7 arm joints,
     # 2 finger joints, gripper_closed last); None where unknown: a predicted (or oracle) future keyframe
     robot: np.ndarray | None = None
+    # the end effector's measured pose (world <- end effector, [4, 4]: the dataset's / environment's
+    # `ee_pose`); None where unknown (a predicted future keyframe)
+    hand: np.ndarray | None = None
     _cloud: np.ndarray | None = None
     _tree: object | None = None
     _changes: dict = field(default_factory=dict)
@@ -101,6 +104,22 @@ def gripper_closed_now(states: list[State]) -> np.ndarray:
     return np.asarray(out, np.float32)[:, None]
 
 
+def hand_now(states: list[State]) -> np.ndarray:
+    """[B, 9] float32: each state's hand pose, its position in the network's cloud units and the
+    first two columns of its rotation (the 6-D representation actions.py regresses); InputError for
+    a state without it (a model that reads it needs the dataset's or observation's `ee_pose`)."""
+    from dataengine.errors import InputError
+
+    out = []
+    for i, s in enumerate(states):
+        if s.hand is None:
+            raise InputError(f"state {i} of the batch has no hand pose (`ee_pose`): the dataset or observation "
+                             "must carry it, or train the model without it (--no-anchor)")
+        T = np.asarray(s.hand, np.float32)
+        out.append(np.concatenate([(T[:3, 3] - CLOUD_CENTRE) / CLOUD_SCALE, T[:3, 0], T[:3, 1]]))
+    return np.asarray(out, np.float32)
+
+
 def state_from_observation(obs: dict, cameras: list[str]) -> State:
     """A state from a `dataengine/<task>-v0` observation (its per-camera views and robot state)."""
     missing = [c for c in cameras if c not in obs["cameras"]]
@@ -108,7 +127,8 @@ def state_from_observation(obs: dict, cameras: list[str]) -> State:
         raise ValueError(f"the environment observes {sorted(obs['cameras'])}, the policy needs {missing}")
     return State({c: View(obs["cameras"][c]["rgb"], obs["cameras"][c]["depth"], obs["cameras"][c]["K"],
                           obs["cameras"][c]["T_world_cam"]) for c in cameras},
-                 robot=np.asarray(obs["state"], np.float32) if "state" in obs else None)
+                 robot=np.asarray(obs["state"], np.float32) if "state" in obs else None,
+                 hand=np.asarray(obs["ee_pose"], np.float32) if "ee_pose" in obs else None)
 
 
 def sample_cloud(cloud: np.ndarray, n: int, rng: np.random.Generator, above: float = 0.5) -> np.ndarray:

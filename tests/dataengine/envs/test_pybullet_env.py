@@ -65,3 +65,19 @@ def test_keyframe_actions_replayed_through_step_solve_the_task(task, seed):
     results = [env.step(ep.action[k]) for k in ep.keyframes]
     assert any(r[4]["success"] for r in results)
     assert not results[0][4]["success"]
+
+
+def test_ee_pose_is_the_shards_measured_hand_pose():
+    """The observation's `ee_pose` is the end effector's measured pose as the episode records it
+    (the same scene at reset), and after a keyframe step it sits at the commanded waypoint."""
+    src = PyBulletSource(PyBulletSource.Params(tasks=["pick_and_place"], cameras=["front"], height=16,
+                                               width=16, max_frames=30, normals="none", segmentation=False), "x")
+    ep = src.episode(0, seed=3)
+    env = gym.make(ENV_IDS["pick_and_place"], height=16, width=16, points=64)
+    obs, _ = env.reset(seed=ep.extra["attempt_seed"])
+    assert obs["ee_pose"].shape == (4, 4) and obs["ee_pose"].dtype == np.float32
+    np.testing.assert_allclose(obs["ee_pose"], ep.ee_pose[0], atol=1e-4)
+    action = ep.action[ep.keyframes[0]]
+    obs, *_ = env.step(action)
+    assert np.linalg.norm(obs["ee_pose"][:3, 3] - action[:3]) < 0.01
+    assert np.allclose(obs["ee_pose"][:3, :3] @ obs["ee_pose"][:3, :3].T, np.eye(3), atol=1e-5)
