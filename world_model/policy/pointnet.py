@@ -17,6 +17,12 @@ Two additions to the paper's model, both switchable for ablations:
   pooled feature (`head="global"`, the paper's). The target is where the gripper is in s_{i+1}: read
   off the points there, the position error on held-out pairs fell from 45-69 mm (pooled) to 9 mm
   (docs/policy.md).
+- `anchor` (off by default; with the vote head): the hand's measured position in s_i
+  (proprioception: the dataset's and environment's `ee_pose`) votes for the position beside the
+  future points, with its own learned offset and weight. Meant for the grasp or release in place,
+  where the target is where the hand already is and the future points' votes land 21-112 mm off
+  (every put-knife failure); measured, it does not clear them (docs/policy.md: in closed loop the
+  present no longer differs from the future by the fingers alone).
 - `proprio`: the robot's gripper state in s_i (its proprioception) joins the features, and with
   `change` so does the share of each cloud that changed (the experts open and close in place: a
   toggle is a keyframe where only the fingers move). Read from the finger opening in s_{i+1} alone,
@@ -37,6 +43,7 @@ from .states import (
     CLOUD_SCALE,
     State,
     gripper_closed_now,
+    hand_now,
     relative_noise,
     sample_cloud,
     sample_with_change,
@@ -50,6 +57,7 @@ PRESETS = {
     "paper": dict(points=8192, widths=(64, 128, 256, 1024), hidden=512),
 }
 HEADS = ("vote", "global")
+HAND_DIM = 9             # the hand's pose as the anchor reads it: position, two rotation columns (hand_now)
 LOCAL_RADIUS = 0.25      # network units (15 cm): the refinement's view around the vote, the hand and fingers
 
 
@@ -85,12 +93,13 @@ class PointCloudID(nn.Module):
     draws = 8              # point draws averaged per action when acting (run_folder.LoadedPolicy.act)
 
     def __init__(self, points: int = 1024, widths=(64, 128, 256), hidden: int = 256, noise: float = 0.2,
-                 head: str = "vote", change: bool = True, proprio: bool = True, refine_points: int | None = None):
+                 head: str = "vote", change: bool = True, proprio: bool = True, refine_points: int | None = None,
+                 anchor: bool = False):
         super().__init__()
         if head not in HEADS:
             raise ValueError(f"pointnet_id: head {head!r} unknown; known: {', '.join(HEADS)}")
         self.points, self.noise, self.head_kind, self.change = int(points), float(noise), head, bool(change)
-        self.proprio = bool(proprio)
+        self.proprio, self.anchor = bool(proprio), bool(anchor) and head == "vote"
         self.refine_points = int(refine_points) if refine_points else 2 * self.points
         self.encoder = PointNetEncoder(tuple(widths), in_dim=7 if self.change else 6)
         joined = 3 * self.encoder.out_dim + TEXT_DIM + (2 if self.change else 0) + (1 if self.proprio else 0)
@@ -100,6 +109,8 @@ class PointCloudID(nn.Module):
             self.vote = mlp(self.encoder.point_dim + hidden, hidden, 3 + 6 + 1, layers=3)
             self.local = PointNetEncoder(tuple(widths), in_dim=self.encoder.net[0].in_features)
             self.refine = mlp(self.local.out_dim + hidden, hidden, 3 + 6 + 1)
+            if self.anchor:     # the hand's vote: offset, rotation correction, weight (from the context and the pose)
+                self.anchor_vote = mlp(hidden + HAND_DIM, hidden, 3 + 6 + 1)
         # the action codec's position normalisation (set by training, stored in the checkpoint): votes
         # are cloud coordinates, the loss and the codec want normalised positions
         self.register_buffer("position_mean", torch.zeros(3))
@@ -115,6 +126,8 @@ class PointCloudID(nn.Module):
             out["moved"] = torch.tensor([[moved_share(a, b), moved_share(b, a)] for a, b in zip(now, future)])
         if self.proprio:
             out["closed_now"] = torch.from_numpy(gripper_closed_now(now))
+        if self.anchor:
+            out["hand"] = torch.from_numpy(hand_now(now))
         if self.head_kind == "vote":        # the refinement's own, denser draw, half from what changed
             out["near"] = self._clouds(future, now, rng, train, self.refine_points, share=0.5)
         return out
@@ -137,14 +150,26 @@ class PointCloudID(nn.Module):
         if self.head_kind == "global":
             return out
         ctx = torch.relu(self.context(joined))[:, None].expand(-1, fb.shape[1], -1)
-        v = self.vote(torch.cat([fb, ctx], dim=2))                         # [B, N, 10]
-        w = torch.softmax(v[..., 9], dim=1)[..., None]                     # each point's say
-        target = (w * (inputs["future"][..., :3] + v[..., :3])).sum(1)     # cloud coordinates
-        rotation = (w * v[..., 3:9]).sum(1)
+        target, rotation = self._vote(inputs, fb, ctx)
         fine, turn, grip = self._refine(inputs["near"], target, ctx[:, 0])
         world = (target + fine) * float(CLOUD_SCALE) + torch.from_numpy(CLOUD_CENTRE)
         position = (world - self.position_mean) / self.position_spread
         return torch.cat([position, rotation + turn, out[:, 9:10] + grip, out[:, 10:]], dim=1)
+
+    def _vote(self, inputs: dict, fb: torch.Tensor, ctx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The future points' votes (each point: an offset from itself to the target, a rotation and a
+        weight), and with `anchor` the hand's own (its pose plus a correction): [B, 3] position
+        (cloud coordinates) and [B, 6] rotation, the softmax-weighted means of the votes."""
+        v = self.vote(torch.cat([fb, ctx], dim=2))                         # [B, N, 10]
+        logits, positions, rotations = v[..., 9], inputs["future"][..., :3] + v[..., :3], v[..., 3:9]
+        rotation = (torch.softmax(logits, dim=1)[..., None] * rotations).sum(1)
+        if self.anchor:     # the hand votes for a position only: its rotation mixed in cost 20-50 degrees
+            hand = inputs["hand"]                                          # [B, 9]: position, two columns
+            a = self.anchor_vote(torch.cat([ctx[:, 0], hand], dim=1))
+            logits = torch.cat([logits, a[:, 9:]], dim=1)
+            positions = torch.cat([positions, (hand[:, :3] + a[:, :3])[:, None]], dim=1)
+        w = torch.softmax(logits, dim=1)[..., None]                        # each vote's say
+        return (w * positions).sum(1), rotation
 
     def _refine(self, points: torch.Tensor, coarse: torch.Tensor, ctx: torch.Tensor):
         """A second look around the vote (Frustum PointNets' centre refinement): the future points

@@ -51,13 +51,15 @@ def model_kwargs(cfg: dict) -> dict:
 
 def policy_name(cfg: dict) -> str:
     """The model's name as tables show it: the model, plus any option that changes what it is
-    (pointnet_id with the paper's pooled-feature head and no change feature: `pointnet_id/global/no-change`;
+    (pointnet_id with the paper's pooled-feature head and no change feature: `pointnet_id/global/no-change`,
+    with the hand's vote: `pointnet_id/anchor`;
     any model without proprioception: `.../no-proprio`)."""
     name = str(cfg.get("model"))
     if name == "pointnet_id":
         kwargs = model_kwargs(cfg)
         name += "/global" if kwargs.get("head") == "global" else ""
         name += "/no-change" if kwargs.get("change") is False else ""
+        name += "/anchor" if kwargs.get("anchor") and kwargs.get("head", "vote") == "vote" else ""
     name += "/no-proprio" if model_kwargs(cfg).get("proprio") is False else ""
     return name
 

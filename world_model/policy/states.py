@@ -114,7 +114,7 @@ def hand_now(states: list[State]) -> np.ndarray:
     for i, s in enumerate(states):
         if s.hand is None:
             raise InputError(f"state {i} of the batch has no hand pose (`ee_pose`): the dataset or observation "
-                             "must carry it, or train the model without it (--no-anchor)")
+                             "must carry it, or train the model without --anchor")
         T = np.asarray(s.hand, np.float32)
         out.append(np.concatenate([(T[:3, 3] - CLOUD_CENTRE) / CLOUD_SCALE, T[:3, 0], T[:3, 1]]))
     return np.asarray(out, np.float32)

@@ -41,6 +41,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-proprio", dest="proprio", action="store_false", default=None,
                    help="leave out the robot's current gripper state (proprioception) and predict the gripper "
                         "bit from the images or points alone (the paper's models as written)")
+    p.add_argument("--anchor", action="store_true", default=None,
+                   help="pointnet_id: the hand's current position (the samples' ee_pose) votes beside the future "
+                        "points (pointnet.py; measured on put knife without a gain: docs/policy.md)")
     p.add_argument("--no-half-turn-twins", dest="half_turn_twins", action="store_false",
                    help="fit a top-down hand's rotation exactly as the expert turned it, not up to the "
                         "parallel gripper's half turn (actions.py; for ablations)")
@@ -56,6 +59,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="also train on the states this many clip frames before each keyframe (the arm still "
                         "short of it), paired with the next keyframe and its action (training.pairs_of; ID models "
                         "only); 0: keyframe states only. Reads the demos' whole clips (build with every frame kept)")
+    p.add_argument("--toggle-lead-frames", type=int, default=None,
+                   help="lead states before a keyframe whose action grasps or releases (default: --lead-frames): "
+                        "the arm further short of a grasp, paired with the fingers' change there")
     p.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (1: these small models lose far more to thread waits on a busy "
                         "machine than they gain)")
@@ -66,16 +72,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def policy_config(args) -> dict:
     cfg = {"model": args.model, "preset": args.preset, "noise": args.noise, "points": args.points,
            "camera": args.cameras[0], "head": args.head, "change": args.change,
-           "proprio": args.proprio}
-    if args.model != "pointnet_id" and (args.head is not None or args.change is not None):
-        raise InputError("--head and --no-change apply to --model pointnet_id only")
+           "proprio": args.proprio, "anchor": args.anchor}
+    if args.model != "pointnet_id" and (args.head is not None or args.change is not None or args.anchor is not None):
+        raise InputError("--head, --no-change and --anchor apply to --model pointnet_id only")
+    if args.anchor and args.head == "global":
+        raise InputError("--anchor is a vote beside the future points': it needs --head vote")
     model_kwargs(cfg)                                    # a bad preset fails before anything is read
     return {k: v for k, v in cfg.items() if v is not None}
 
 
 def _check(args) -> None:
-    if args.lead_frames < 0:
-        raise InputError(f"--lead-frames must be >= 0, got {args.lead_frames}")
+    for name in ("lead_frames", "toggle_lead_frames"):
+        if (getattr(args, name) or 0) < 0:
+            raise InputError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
     for name in ("max_steps", "batch_size"):
         if getattr(args, name) < 1:
             raise InputError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}")
@@ -97,7 +106,8 @@ def run(args) -> int:
     _check(args)
     cfg = policy_config(args)
     try:
-        demos = load_demos(str(args.data), list(args.cameras), args.max_demos, args.lead_frames, args.tasks)
+        demos = load_demos(str(args.data), list(args.cameras), args.max_demos,
+                           max(args.lead_frames, args.toggle_lead_frames or 0), args.tasks)
     except (ValueError, OSError) as exc:
         raise InputError(f"{args.data}: cannot read demonstrations: {exc}") from None
     import torch
@@ -118,7 +128,7 @@ def train_one(args, cfg: dict, demos: list, out: Path) -> None:
     """One model on `demos`, from `args.seed`, saved as the run folder `out`."""
     seed_everything(args.seed)
     model = make_policy(cfg)
-    pairs = pairs_of(demos, with_future=bool(model.needs_future))
+    pairs = pairs_of(demos, bool(model.needs_future), args.lead_frames, args.toggle_lead_frames)
     codec = ActionCodec.fit(np.stack([p.action for p in pairs if not p.lead]),   # each recorded action once
                              half_turn_twins=args.half_turn_twins)
     tc = TrainConfig(steps=args.max_steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
@@ -132,7 +142,7 @@ def train_one(args, cfg: dict, demos: list, out: Path) -> None:
               "height": int(view.rgb.shape[0]), "width": int(view.rgb.shape[1]),
               "tasks": sorted({d.task for d in demos}), "data": str(args.data), "seed": args.seed,
               "train": {"steps": tc.steps, "batch_size": tc.batch_size, "lr": tc.lr, "pairs": len(pairs),
-                        "lead_frames": args.lead_frames,
+                        "lead_frames": args.lead_frames, "toggle_lead_frames": args.toggle_lead_frames,
                         "episodes": len(demos)},
               "train_seeds": sorted({int(d.attempt_seed) for d in demos if d.attempt_seed is not None})}
     folder = save_run(out, tc.steps, model, config, history)

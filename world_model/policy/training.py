@@ -26,7 +26,8 @@ class Pair:
     lead: bool = False          # from a lead state (demos.Demo.leads), not a keyframe
 
 
-def pairs_of(demos: list[Demo], with_future: bool = True) -> list[Pair]:
+def pairs_of(demos: list[Demo], with_future: bool = True, lead_frames: int | None = None,
+             toggle_lead_frames: int | None = None) -> list[Pair]:
     """(state before keyframe i, state at keyframe i, instruction, action at keyframe i) of every demo,
     then, for models that read the future state (`with_future`), the pairs of its lead states
     (demos.load_demos(lead_frames=N)): a state L a frame or two short of keyframe i gives
@@ -40,8 +41,16 @@ def pairs_of(demos: list[Demo], with_future: bool = True) -> list[Pair]:
              for d in demos for i in range(len(d.actions))]
     if with_future:
         pairs += [Pair(lead, d.states[i + 1], d.instruction, d.actions[i], lead=True)
-                  for d in demos for i, leads in enumerate(d.leads) if i < len(d.actions) for lead in leads]
+                  for d in demos for i, leads in enumerate(d.leads) if i < len(d.actions)
+                  for lead in leads[:_leads_wanted(d, i, lead_frames, toggle_lead_frames)]]
     return pairs
+
+
+def _leads_wanted(d: Demo, i: int, lead_frames: int | None, toggle_lead_frames: int | None) -> int | None:
+    """How many of state i's lead states make pairs: `toggle_lead_frames` where action i changes the
+    gripper the robot arrived with (a grasp or release in place), else `lead_frames` (None: all)."""
+    toggles = i > 0 and (d.actions[i][6] > 0.5) != (d.actions[i - 1][6] > 0.5)
+    return toggle_lead_frames if toggles and toggle_lead_frames is not None else lead_frames
 
 
 @dataclass

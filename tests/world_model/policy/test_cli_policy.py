@@ -47,6 +47,12 @@ def test_bad_input_exits_2(pick_demos, tmp_path, capsys):
     assert main(["policy", "train", str(pick_demos), "--model", "image_bc", "--lead-frames", "-1",
                  "--out", str(tmp_path / "r")]) == 2
     assert "--lead-frames" in capsys.readouterr().err and not (tmp_path / "r").exists()
+    assert main(["policy", "train", str(pick_demos), "--model", "pointnet_id", "--toggle-lead-frames", "-2",
+                 "--out", str(tmp_path / "r")]) == 2
+    assert "--toggle-lead-frames" in capsys.readouterr().err and not (tmp_path / "r").exists()
+    assert main(["policy", "train", str(pick_demos), "--model", "pointnet_id", "--anchor", "--head", "global",
+                 "--out", str(tmp_path / "r")]) == 2
+    assert "--head vote" in capsys.readouterr().err and not (tmp_path / "r").exists()
     assert main(["policy", "evaluate", str(tmp_path), "--episodes", "1"]) == 2
     assert "not a policy run folder" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
@@ -62,3 +68,17 @@ def test_no_proprio_is_stored_and_named(pick_demos, tmp_path):
                  "--max-steps", "2", "--cameras", "front", "--no-proprio", "--quiet"]) == 0
     assert json.loads((run / "config.json").read_text())["policy"]["proprio"] is False
     assert load_policy(run).name == "image_bc/no-proprio"
+
+
+def test_anchor_and_toggle_leads_are_stored_and_named(pick_demos, tmp_path):
+    from world_model.policy.run_folder import load_policy
+
+    run = tmp_path / "id"
+    assert main(["policy", "train", str(pick_demos), "--model", "pointnet_id", "--preset", "tiny", "--out", str(run),
+                 "--max-steps", "2", "--cameras", "front", "--anchor", "--lead-frames", "1",
+                 "--toggle-lead-frames", "3", "--quiet"]) == 0
+    config = json.loads((run / "config.json").read_text())
+    assert config["policy"]["anchor"] is True and config["train"]["toggle_lead_frames"] == 3
+    policy = load_policy(run)
+    assert policy.name == "pointnet_id/anchor" and policy.model.anchor
+

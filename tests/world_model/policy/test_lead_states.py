@@ -47,3 +47,18 @@ def test_lead_pairs_go_on_to_the_next_keyframe(pick_demos):
     for (x, j, lead), pair in zip(leads, with_future[keyed:]):
         assert pair.now is lead and pair.future is x.states[j + 1]
         np.testing.assert_array_equal(pair.action, x.actions[j])
+
+
+def test_toggle_lead_frames_reach_further_before_a_grasp_or_release(pick_demos):
+    """pairs_of(lead_frames=1, toggle_lead_frames=3): three lead states where the action changes the
+    gripper the robot arrived with, one elsewhere; the toggles are the grasp and the release."""
+    d = load_demos(pick_demos, ["front"], lead_frames=3)
+    expected, toggles = 0, 0
+    for x in d:
+        for j, row in enumerate(x.leads[:len(x.actions)]):
+            toggle = j > 0 and (x.actions[j][6] > 0.5) != (x.actions[j - 1][6] > 0.5)
+            expected += min(len(row), 3 if toggle else 1)
+            toggles += toggle
+    pairs = pairs_of(d, True, lead_frames=1, toggle_lead_frames=3)
+    assert toggles == 2 * len(d) and sum(p.lead for p in pairs) == expected
+    assert len(pairs_of(d, True, 1, None)) < len(pairs) < len(pairs_of(d, True, 3, None))

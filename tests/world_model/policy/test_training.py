@@ -108,6 +108,54 @@ def test_policy_names_tell_variants_apart():
     assert policy_name({"model": "pointnet_id", "preset": "tiny", "head": "global", "change": False,
                         "proprio": False}) == "pointnet_id/global/no-change/no-proprio"
     assert policy_name({"model": "image_id", "preset": "tiny", "proprio": False}) == "image_id/no-proprio"
+    assert policy_name({"model": "pointnet_id", "preset": "tiny", "anchor": True}) == "pointnet_id/anchor"
+    assert policy_name({"model": "pointnet_id", "preset": "tiny", "head": "global", "anchor": True}) \
+        == "pointnet_id/global"
+
+
+def test_demo_states_carry_the_hands_measured_pose(pick_demos):
+    """Each demo state's `hand` is the shards' ee_pose at its frame: a rigid transform whose
+    position the keyframe's own recorded waypoint (the previous action) reaches within a centimetre."""
+    demos = load_demos(pick_demos, ["front"], lead_frames=1)
+    for d in demos:
+        assert all(s.hand.shape == (4, 4) for s in d.states + [x for row in d.leads for x in row])
+        for s, a in zip(d.states[1:], d.actions):
+            np.testing.assert_allclose(s.hand[:3, :3] @ s.hand[:3, :3].T, np.eye(3), atol=1e-5)
+            assert np.linalg.norm(s.hand[:3, 3] - a[:3]) < 0.01
+
+
+def test_the_hands_vote_is_its_position_plus_a_correction(pick_demos):
+    """Hand-set weights: the anchor's correction zero and its weight overwhelming, the position is
+    the hand's own (cloud units); with its weight nil, the points' vote alone; the rotation is the
+    points' either way. Moving the hand moves the output only with the anchor on."""
+    p = pairs_of(load_demos(pick_demos, ["front"]))[0]
+    torch.manual_seed(0)
+    m = make_policy({"model": "pointnet_id", "preset": "tiny", "points": 64, "anchor": True}).eval()
+    inputs = m.inputs([p.now], [p.future], np.random.default_rng(0), False)
+    last = m.anchor_vote[-1]
+    with torch.no_grad():
+        fb, _ = m.encoder(inputs["future"])
+        ctx = torch.rand(1, fb.shape[1], m.context.out_features)
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([0.0] * 9 + [1e4]))
+        position, rotation = m._vote(inputs, fb, ctx)
+        torch.testing.assert_close(position, inputs["hand"][:, :3])
+        last.bias[9] = -1e4
+        away = dict(inputs, hand=inputs["hand"] + 1.0)
+        alone, rotation_alone = m._vote(away, fb, ctx)
+        assert torch.equal(alone, m._vote(inputs, fb, ctx)[0]) and torch.equal(rotation, rotation_alone)
+        assert not torch.allclose(alone, position)
+    np.testing.assert_allclose(inputs["hand"][0, :3].numpy(),
+                               (p.now.hand[:3, 3] - np.array([0.0, 0.0, 0.4])) / 0.6, rtol=1e-5)
+    for anchor in (True, False):
+        torch.manual_seed(0)
+        m = make_policy({"model": "pointnet_id", "preset": "tiny", "points": 64, "anchor": anchor}).eval()
+        moved = type(p.now)(p.now.views, robot=p.now.robot, hand=p.now.hand.copy())
+        moved.hand[:3, 3] += 0.05
+        with torch.no_grad():
+            outs = [m(m.inputs([now], [p.future], np.random.default_rng(0), False), EMBED([p.instruction]))
+                    for now in (p.now, moved)]
+        assert torch.equal(outs[0], outs[1]) is (not anchor)
 
 
 @pytest.mark.parametrize("model", ["pointnet_id", "image_id", "image_bc"])
@@ -118,7 +166,7 @@ def test_models_read_the_robots_gripper_state(pick_demos, model):
     assert all(s.robot is not None and s.robot.shape == (10,) for d in demos for s in d.states)
     assert {float(s.robot[-1]) for d in demos for s in d.states} == {0.0, 1.0}
     p = pairs_of(demos)[0]
-    flipped = type(p.now)(p.now.views, robot=p.now.robot.copy())
+    flipped = type(p.now)(p.now.views, robot=p.now.robot.copy(), hand=p.now.hand)
     flipped.robot[-1] = 1.0 - flipped.robot[-1]
     for proprio in (True, False):
         torch.manual_seed(0)
