@@ -5,7 +5,9 @@ the scripted expert reached at its keyframes in the same scene (the paper's ceil
 from running the PyBullet source's expert for that seed with the policy's cameras and image size:
 the source retries a failed expert attempt with a derived seed, so the environment is reset with
 the attempt seed that succeeded (`attempt_seed`), the same scene the recorded keyframes show.
-The recorded keyframe actions are kept too: replaying them is the keyframe-replay row.
+The recorded keyframe actions are kept too: replaying them is the keyframe-replay row. Each state
+keeps the expert's measured hand pose (`hand`, for diagnostics: the models read only the present
+state's, never a future's); proprioception (`robot`) stays None, as a predicted keyframe has none.
 """
 
 from __future__ import annotations
@@ -38,7 +40,9 @@ def record_expert(task: str, seed: int, cameras: list[str], height: int, width: 
     ep = src.episode(0, seed=seed)
     clips = {c.name: c for c in ep.cameras}
     frames = ([0] if ep.keyframes[0] != 0 else []) + list(ep.keyframes)
+    hands = ep.ee_pose if ep.ee_pose is not None else [None] * ep.num_frames
     states = [State({c: View(clips[c].rgb[t], clips[c].depth[t], clips[c].K, clips[c].T_world_cam[t])
-                     for c in cameras}) for t in frames]
+                     for c in cameras}, hand=None if hands[t] is None else np.asarray(hands[t], np.float32))
+              for t in frames]
     return OracleEpisode(task, int(seed), int(ep.extra["attempt_seed"]), ep.instruction, states,
                          np.asarray(ep.action[frames[:-1]], np.float32))

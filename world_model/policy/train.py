@@ -20,7 +20,7 @@ from .demos import load_demos
 from .protocol import MODELS, make_policy, model_kwargs
 from .run_folder import save_run
 from .text import InstructionEmbedder
-from .training import TrainConfig, pairs_of, train_model
+from .training import TrainConfig, cross_pairs, pairs_of, train_model
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -62,6 +62,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--toggle-lead-frames", type=int, default=None,
                    help="lead states before a keyframe whose action grasps or releases (default: --lead-frames): "
                         "the arm further short of a grasp, paired with the fingers' change there")
+    p.add_argument("--cross-executions", action="store_true",
+                   help="also pair each execution's states with the next keyframes of other executions of the same "
+                        "scene (demos built by sources sharing a scene_seed; training.cross_pairs; ID models only)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (1: these small models lose far more to thread waits on a busy "
                         "machine than they gain)")
@@ -129,12 +132,15 @@ def train_one(args, cfg: dict, demos: list, out: Path) -> None:
     seed_everything(args.seed)
     model = make_policy(cfg)
     pairs = pairs_of(demos, bool(model.needs_future), args.lead_frames, args.toggle_lead_frames)
-    codec = ActionCodec.fit(np.stack([p.action for p in pairs if not p.lead]),   # each recorded action once
+    if args.cross_executions and model.needs_future:
+        pairs += _cross_pairs_or_fail(demos)
+    codec = ActionCodec.fit(np.stack([p.action for p in pairs if not (p.lead or p.cross)]),   # each action once
                              half_turn_twins=args.half_turn_twins)
     tc = TrainConfig(steps=args.max_steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
     if not args.quiet:
-        leads = sum(p.lead for p in pairs)
-        print(f"{args.model}: {len(demos)} demonstrations, {len(pairs) - leads} keyframe pairs + {leads} lead pairs, "
+        leads, cross = sum(p.lead for p in pairs), sum(p.cross for p in pairs)
+        print(f"{args.model}: {len(demos)} demonstrations, {len(pairs) - leads - cross} keyframe pairs + {leads} lead "
+              f"pairs + {cross} cross-execution pairs, "
               f"{sum(p.numel() for p in model.parameters()):,} parameters, {tc.steps} steps")
     history = train_model(model, pairs, codec, InstructionEmbedder(), tc, progress=not args.quiet)
     view = next(iter(demos[0].states[0].views.values()))
@@ -143,8 +149,18 @@ def train_one(args, cfg: dict, demos: list, out: Path) -> None:
               "tasks": sorted({d.task for d in demos}), "data": str(args.data), "seed": args.seed,
               "train": {"steps": tc.steps, "batch_size": tc.batch_size, "lr": tc.lr, "pairs": len(pairs),
                         "lead_frames": args.lead_frames, "toggle_lead_frames": args.toggle_lead_frames,
+                        "cross_executions": bool(args.cross_executions),
                         "episodes": len(demos)},
               "train_seeds": sorted({int(d.attempt_seed) for d in demos if d.attempt_seed is not None})}
     folder = save_run(out, tc.steps, model, config, history)
     if not args.quiet:
         print(f"loss {history[0]['loss']:.4f} -> {history[-1]['loss']:.4f}; checkpoint {folder}")
+
+
+def _cross_pairs_or_fail(demos: list) -> list:
+    pairs = cross_pairs(demos)
+    if not pairs:
+        raise InputError("--cross-executions: no two demonstrations share a task and scene (attempt_seed); build "
+                         "them with sources sharing a scene_seed (docs/pybullet.md)")
+    return pairs
+

@@ -24,6 +24,7 @@ class Pair:
     instruction: str
     action: np.ndarray
     lead: bool = False          # from a lead state (demos.Demo.leads), not a keyframe
+    cross: bool = False         # the present from another execution of the same scene (cross_pairs)
 
 
 def pairs_of(demos: list[Demo], with_future: bool = True, lead_frames: int | None = None,
@@ -44,6 +45,32 @@ def pairs_of(demos: list[Demo], with_future: bool = True, lead_frames: int | Non
                   for d in demos for i, leads in enumerate(d.leads) if i < len(d.actions)
                   for lead in leads[:_leads_wanted(d, i, lead_frames, toggle_lead_frames)]]
     return pairs
+
+
+def cross_pairs(demos: list[Demo]) -> list[Pair]:
+    """Pairs across executions of one scene (demos of the same task and `attempt_seed`, built by
+    sources sharing a `scene_seed`: docs/pybullet.md): (execution A at keyframe i, execution B at
+    keyframe i+1, instruction, B's action i) for every ordered A != B whose expert plans match (the
+    same number of keyframes and the same gripper sequence). In closed loop the present comes from
+    the policy's own execution and the future keyframe from the expert's: the held object sits a
+    centimetre or two apart in the two, so a grasp or release no longer looks like the fingers alone
+    changing (put knife's failures: docs/policy.md). Within one execution that never happens."""
+    groups: dict[tuple, list[Demo]] = {}
+    for d in demos:
+        if d.attempt_seed is not None:
+            groups.setdefault((d.task, int(d.attempt_seed)), []).append(d)
+    pairs = []
+    for group in groups.values():
+        for a in group:
+            for b in group:
+                if a is not b and _same_plan(a, b):
+                    pairs += [Pair(a.states[i], b.states[i + 1], b.instruction, b.actions[i], cross=True)
+                              for i in range(len(b.actions))]
+    return pairs
+
+
+def _same_plan(a: Demo, b: Demo) -> bool:
+    return len(a.actions) == len(b.actions) and bool(np.all((a.actions[:, 6] > 0.5) == (b.actions[:, 6] > 0.5)))
 
 
 def _leads_wanted(d: Demo, i: int, lead_frames: int | None, toggle_lead_frames: int | None) -> int | None:

@@ -46,7 +46,13 @@ class PyBulletParams(SourceParams):
     # executed and recorded as the action, so the data stays consistent and shows states a little off
     # the expert's path (the ones a learned policy's own errors lead to). 0 = the noiseless expert.
     expert_noise_m: float = Field(0.0, ge=0.0, le=0.05)
-    identity_neutral_defaults: ClassVar[tuple[str, ...]] = ("expert_noise_m",)
+    # Several executions of the same scenes (cross-execution policy pairs: world_model/policy/training.py):
+    # with `scene_seed` set, episode i's scene is seed scene_seed + i instead of the plan's, so two sources
+    # with the same value and tasks show the same scenes in the same order; `noise_seed` draws each
+    # one's expert noise apart (0: the noise seed as without it).
+    scene_seed: int | None = Field(None, ge=0, le=2**31)
+    noise_seed: int = Field(0, ge=0)
+    identity_neutral_defaults: ClassVar[tuple[str, ...]] = ("expert_noise_m", "scene_seed", "noise_seed")
     # "geometry": analytic per primitive, z-buffer differences on the robot's mesh links;
     # "geometry_raycast": the same with ray casts on mesh links (slow); "raycast": every pixel ray
     # cast (slow reference); "depth": geometry.depth_to_normals everywhere; "none": no normals
@@ -85,6 +91,8 @@ class PyBulletSource:
 
     def episode(self, index: int, seed: int) -> Episode:
         task_name = self.task_name(index)
+        if self.params.scene_seed is not None:
+            seed = self.params.scene_seed + index
         cid = sim.client()
         for attempt in range(self.params.max_attempts):
             attempt_seed = seed if attempt == 0 else derive_seed(seed, "attempt", attempt)
@@ -107,7 +115,8 @@ class PyBulletSource:
         run, task = world.run, world.task
         run.settle_world()
         if policy is None and self.params.expert_noise_m > 0:
-            run.perturb_moves(np.random.default_rng(derive_seed(seed, "expert_noise")), self.params.expert_noise_m)
+            salt = ("expert_noise",) + ((self.params.noise_seed,) if self.params.noise_seed else ())
+            run.perturb_moves(np.random.default_rng(derive_seed(seed, *salt)), self.params.expert_noise_m)
         (policy or (lambda r, t: t.expert(r)))(run, task)
         run.hold(int(0.3 * sim.SIM_HZ))     # the world settles; the predicate is judged at rest
         run.snapshots.append(run.snapshot())

@@ -59,3 +59,22 @@ def test_expert_noise_offsets_the_recorded_waypoints_and_they_are_reached():
     np.testing.assert_allclose(noisy.action[kn[:-1], 3:], clean.action[kc[:-1], 3:], atol=1e-6)
     for i in range(len(kn) - 1):      # the offset target is the action, and the robot reaches it
         assert np.linalg.norm(noisy.ee_pose[kn[i + 1]][:3, 3] - noisy.action[kn[i], :3]) < 0.02, i
+
+
+def test_a_scene_seed_gives_the_same_scenes_and_noise_seeds_other_paths():
+    """Two sources with one `scene_seed` build episode i from the same scene whatever seed the plan
+    gives; their `noise_seed`s draw the expert noise apart. Without them the plan's seed decides."""
+    def source(name, **extra):
+        params = PyBulletSource.Params(tasks=["pick_and_place"], cameras=["front"], height=16, width=16,
+                                       max_frames=49, normals="none", segmentation=False, expert_noise_m=0.01,
+                                       **extra)
+        return PyBulletSource(params, name)
+
+    a = source("a", scene_seed=40, noise_seed=1).episode(1, seed=7)
+    b = source("b", scene_seed=40, noise_seed=2).episode(1, seed=123)
+    assert a.extra["attempt_seed"] == b.extra["attempt_seed"] == 41 and a.instruction == b.instruction
+    assert np.array_equal(a.cameras[0].rgb[0], b.cameras[0].rgb[0])           # the same scene at rest
+    assert len(a.keyframes) == len(b.keyframes) and not np.array_equal(a.action, b.action)
+    plain = source("c").episode(1, seed=41)
+    salted = source("c", noise_seed=0).episode(1, seed=41)
+    assert np.array_equal(plain.action, salted.action) and not np.array_equal(plain.action, a.action)
