@@ -57,15 +57,22 @@ MODELS = {"pointnet_id": ["--model", "pointnet_id"],
           "pointnet_id_global": ["--model", "pointnet_id", "--head", "global", "--no-change", "--no-proprio"]}
 ID_ROW, ID2D_ROW, BC_ROW = "pointnet_id (oracle keyframes)", "image_id (oracle keyframes)", "image_bc"
 PER_TASK_ROW = "pointnet_id/per-task (oracle keyframes)"
+SCENE_SEED_BASE = 1000
 PAPER_ROW = {ID_ROW: "4DWM (Ours)", PER_TASK_ROW: "4DWM (Ours)", ID2D_ROW: "UniPi*", BC_ROW: "Image-BC"}
 
 
-def demo_recipe(tasks: list[str], demos: int, size: int, seed: int, expert_noise: float = 0.0) -> dict:
-    return {"name": "policy_demos", "seed": seed, "splits": {"train": 1.0},
-            "sources": [{"name": "panda", "type": "pybullet", "episodes": demos * len(tasks),
-                         "params": {"tasks": tasks, "cameras": ["front", "overhead"], "height": size,
-                                    "width": size, "max_frames": 1000, "normals": "none",
-                                    "expert_noise_m": expert_noise}}],
+def demo_recipe(tasks: list[str], demos: int, size: int, seed: int, expert_noise: float = 0.0,
+                executions: int = 1) -> dict:
+    """`demos` scenes per task; with `executions` > 1 each scene is executed that many times (sources
+    sharing a scene_seed, each its own noise_seed: docs/pybullet.md) for cross-execution pairs."""
+    params = {"tasks": tasks, "cameras": ["front", "overhead"], "height": size, "width": size,
+              "max_frames": 1000, "normals": "none", "expert_noise_m": expert_noise}
+    sources = [{"name": "panda", "type": "pybullet", "episodes": demos * len(tasks), "params": params}]
+    if executions > 1:      # scene seeds far below the evaluation's (world_model/policy/evaluate.py)
+        sources = [{**sources[0], "name": f"panda_{k}",
+                    "params": {**params, "scene_seed": SCENE_SEED_BASE + 100_000 * seed, "noise_seed": k}}
+                   for k in range(1, executions + 1)]
+    return {"name": "policy_demos", "seed": seed, "splits": {"train": 1.0}, "sources": sources,
             "shards": {"max_samples": 64, "episodes_per_task": max(1, demos // 2)},
             "executor": {"type": "local", "workers": 2}, "on_error": "stop"}
 
@@ -87,6 +94,9 @@ def main(argv=None) -> int:
                     help="metres: the demos' DART noise injection (PyBullet param expert_noise_m; 0 = the noiseless "
                          "expert). With 0, the point model's own few-mm errors compound off the demos' states: "
                          "close box 30 %% -> 100 %% with 5 mm (docs/policy.md)")
+    ap.add_argument("--executions", type=int, default=1,
+                    help="executions of each demo scene (its own expert noise each); > 1 trains the inverse dynamics "
+                         "models with --cross-executions too (docs/policy.md)")
     ap.add_argument("--lead-frames", type=int, default=2,
                     help="`policy train --lead-frames`: also train on the states 1..N frames short of each keyframe "
                          "(0: keyframe states only; docs/policy.md)")
@@ -101,8 +111,8 @@ def main(argv=None) -> int:
     ap.add_argument("--work", type=Path, default=None, help="keep demos and runs here (default: a temp folder)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
-    if args.jobs < 1:
-        ap.error(f"--jobs must be >= 1, got {args.jobs}")
+    if args.jobs < 1 or args.executions < 1:
+        ap.error(f"--jobs and --executions must be >= 1, got {args.jobs} and {args.executions}")
     if args.ensemble and ("pointnet_id" not in args.models or args.ensemble < 2):
         ap.error("--ensemble N needs N >= 2 and pointnet_id among --models (its first member)")
     missing = [t for t in PAPER_TASKS if t not in TASKS]
@@ -118,7 +128,7 @@ def run(args, work: Path) -> int:
     t0 = time.perf_counter()
     data = work / "demos"
     # a kept --work folder resumes (an identical recipe's finished build is reused, not rebuilt)
-    recipe = demo_recipe(args.tasks, args.demos, args.size, args.seed, args.expert_noise)
+    recipe = demo_recipe(args.tasks, args.demos, args.size, args.seed, args.expert_noise, args.executions)
     build(parse_recipe(recipe, "policy benchmark"),
           data, overwrite=args.work is None, progress=True)
     times["build_s"] = time.perf_counter() - t0
@@ -181,7 +191,9 @@ def train_command(args, work: Path, model: str, out: str, tasks: list[str] | Non
     return [sys.executable, "-m", "world_model.cli", "policy", "train", str(work / "demos"), *MODELS[model],
             "--out", str(work / out), "--preset", args.preset, "--max-steps", str(steps),
             "--seed", str(args.seed if seed is None else seed), "--noise", str(args.noise),
-            "--lead-frames", str(args.lead_frames), "--overwrite", *(["--tasks", *tasks] if tasks else [])]
+            "--lead-frames", str(args.lead_frames),
+            *(["--cross-executions"] if args.executions > 1 and model != "image_bc" else []),
+            "--overwrite", *(["--tasks", *tasks] if tasks else [])]
 
 
 def evaluate_policies(args, work: Path) -> list[str]:

@@ -42,7 +42,7 @@ def test_training_jobs_split_the_per_task_model(tmp_path):
     b = _bench()
     args = argparse.Namespace(models=["pointnet_id", "pointnet_id_per_task", "image_bc"], tasks=["a", "b", "c"],
                               jobs=2, steps=100, per_task_steps=50, ensemble=3, seed=0, preset="tiny", noise=0.02,
-                              lead_frames=2)
+                              lead_frames=2, executions=1)
     jobs = dict(b.train_jobs(args, tmp_path))
     assert set(jobs) == {"pointnet_id", "pointnet_id_per_task_0", "pointnet_id_per_task_1", "image_bc",
                          "pointnet_id_seed1", "pointnet_id_seed2"}
@@ -53,3 +53,20 @@ def test_training_jobs_split_the_per_task_model(tmp_path):
     policies = b.evaluate_policies(args, tmp_path)
     assert policies[policies.index("--ensemble") + 1:] == [str(tmp_path / f"run_pointnet_id{s}")
                                                           for s in ("", "_seed1", "_seed2")]
+    assert not any("--cross-executions" in c for c in jobs.values())
+
+
+def test_executions_share_scenes_and_train_the_id_models_across_them(tmp_path):
+    b = _bench()
+    one, two = b.demo_recipe(["a", "b"], 5, 64, 3, 0.005), b.demo_recipe(["a", "b"], 5, 64, 3, 0.005, executions=2)
+    assert [s["name"] for s in one["sources"]] == ["panda"] and "scene_seed" not in one["sources"][0]["params"]
+    seeds = {s["params"]["scene_seed"] for s in two["sources"]}
+    assert len(two["sources"]) == 2 and len(seeds) == 1 and seeds.pop() == b.SCENE_SEED_BASE + 300_000
+    assert sorted(s["params"]["noise_seed"] for s in two["sources"]) == [1, 2]
+    args = argparse.Namespace(models=["pointnet_id", "image_id", "image_bc"], tasks=["a"], jobs=1, steps=10,
+                              per_task_steps=5, ensemble=0, seed=0, preset="tiny", noise=0.02, lead_frames=2,
+                              executions=2)
+    jobs = dict(b.train_jobs(args, tmp_path))
+    assert "--cross-executions" in jobs["pointnet_id"] and "--cross-executions" in jobs["image_id"]
+    assert "--cross-executions" not in jobs["image_bc"]
+
