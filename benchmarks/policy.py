@@ -3,11 +3,13 @@
     python benchmarks/policy.py [--tasks ...] [--demos 50] [--episodes 30] [--steps 8000]
         [--per-task-steps 3000] [--ensemble N] [--jobs 2] [--json PATH]
 
-Builds `--demos` expert demonstrations per task with the PyBullet source (front + overhead
-cameras, 64x64, every frame kept so keyframes are the expert's own, `--expert-noise` 5 mm of DART
-noise injection: docs/pybullet.md), trains the policies (`world-model policy train`: pointnet_id
-shared by all tasks, pointnet_id one model per task (`--per-task`), image_id, image_bc and the
-paper's ID as written, pointnet_id --head global --no-change --no-proprio; with `--ensemble N`, N - 1
+Builds `--demos` expert demonstration scenes per task with the PyBullet source, each executed
+`--executions` times (2: two sources sharing a scene_seed, each its own 5 mm of DART noise
+injection, `--expert-noise`; front + overhead cameras, 64x64, every frame kept so keyframes are the
+expert's own: docs/pybullet.md), trains the policies (`world-model policy train`: pointnet_id
+shared by all tasks, image_id, image_bc and the paper's ID as written, pointnet_id --head global
+--no-change --no-proprio; the ID models with `--cross-executions`; with `--models ...
+pointnet_id_per_task` also one pointnet_id per task (`--per-task`); with `--ensemble N`, N - 1
 more training seeds of pointnet_id), and evaluates them closed loop (`world-model policy evaluate`,
 one process per task) on `--episodes` unseen seeds per task, beside the replay of the expert's own
 keyframe actions in the same scenes (the executor's ceiling). The inverse dynamics models get
@@ -19,9 +21,10 @@ row reached 90 % of the replay.
 Sizing, measured on the 2-core machine (docs/policy.md): building ~1 s per demo with 2 workers;
 training the tiny preset ~10 steps/s (pointnet_id) to 30-60 steps/s (the others), `--jobs 2`
 processes at once (one core each); evaluating ~10 episodes per minute per process (the expert, the replay
-and five policies each). The defaults (nine tasks, 450 demos, 4 x 8000 + 9 x 3000 steps, 270 episodes): build 7.0 +
-training 33.5 wall + evaluation 13.8 = 54 minutes, inside the issue's 2 hours (`--ensemble 3` adds
-about 2 x 13 CPU minutes of training). 50 demos, not 30: open drawer, open jar, put knife and sweep
+and four policies each). The defaults (nine tasks, 50 scenes x 2 executions = 900 demos, 4 x 8000
+steps, 270 episodes): build 20.3 (while two other trainings shared the cores; 450 demos alone took
+7.0) + training 15.2 wall + evaluation 12.6 = 48 minutes, inside the issue's 2 hours (`--ensemble 3`
+adds about 2 x 15 CPU minutes of training; `pointnet_id_per_task` about 40 minutes wall). 50 demos, not 30: open drawer, open jar, put knife and sweep
 each gained 1-2 of 30 episodes. 30 episodes per task, not 10: at 10, one failure more or less moves a
 task across the 90 % target (the Wilson interval of 9/10 is 60-98 %).
 """
@@ -55,6 +58,7 @@ MODELS = {"pointnet_id": ["--model", "pointnet_id"],
           "pointnet_id_per_task": ["--model", "pointnet_id", "--per-task"], "image_id": ["--model", "image_id"],
           "image_bc": ["--model", "image_bc"],
           "pointnet_id_global": ["--model", "pointnet_id", "--head", "global", "--no-change", "--no-proprio"]}
+DEFAULT_MODELS = [m for m in MODELS if m != "pointnet_id_per_task"]
 ID_ROW, ID2D_ROW, BC_ROW = "pointnet_id (oracle keyframes)", "image_id (oracle keyframes)", "image_bc"
 PER_TASK_ROW = "pointnet_id/per-task (oracle keyframes)"
 SCENE_SEED_BASE = 1000
@@ -94,13 +98,15 @@ def main(argv=None) -> int:
                     help="metres: the demos' DART noise injection (PyBullet param expert_noise_m; 0 = the noiseless "
                          "expert). With 0, the point model's own few-mm errors compound off the demos' states: "
                          "close box 30 %% -> 100 %% with 5 mm (docs/policy.md)")
-    ap.add_argument("--executions", type=int, default=1,
+    ap.add_argument("--executions", type=int, default=2,
                     help="executions of each demo scene (its own expert noise each); > 1 trains the inverse dynamics "
-                         "models with --cross-executions too (docs/policy.md)")
+                         "models with --cross-executions too (docs/policy.md); 1: one execution per scene")
     ap.add_argument("--lead-frames", type=int, default=2,
                     help="`policy train --lead-frames`: also train on the states 1..N frames short of each keyframe "
                          "(0: keyframe states only; docs/policy.md)")
-    ap.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
+    ap.add_argument("--models", nargs="+", default=DEFAULT_MODELS, choices=list(MODELS),
+                    help="default: all but pointnet_id_per_task (one model per task: 9 x 3000 steps on twice the "
+                         "demos with --executions 2 is ~40 min more; measured with one execution: docs/policy.md)")
     ap.add_argument("--ensemble", type=int, default=0,
                     help="also evaluate pointnet_id as an ensemble of this many training seeds (--seed, --seed + 1, "
                          "...; the row pointnet_id/ensemble-N; 0: none)")
