@@ -16,6 +16,17 @@ it is a habit (open jar twists to -90 degrees, close box turns to +90), the expe
 comes back. Decoding takes the logit's twin, then turns a top-down hand whose yaw lies beyond
 90 + YAW_SLACK degrees back into the experts' range. Off vertical (water plants' side grasp) the
 twin means another arm posture: the expert's own rotation is regressed as it is.
+
+Each task's yaw range (`yaw_ranges`, fit from the training actions per task): a cut is a rule the
+logit learns poorly, a band 18 degrees wide of put-knife grasps (hand yaw 72-90) came out on the
+wrong twin, and a knife grasped the other way round can only be laid down the other way round, away
+from the expert's future keyframes (7 of 9 put-knife failures of one training seed, each one
+stepped through: docs/policy.md). Where the task is known (`decode(out, task)`, the evaluation
+and `LoadedPolicy.for_task`), a top-down hand is given the twin whose yaw lies nearer to that
+task's own range in the demonstrations: at a cut (put knife: [-90, 90)) that is the expert's rule
+itself, up to the regressed yaw's few degrees; a habit at a cut's edge (open jar's -90, with grasps
+in [-45, 45]) keeps its side. Where both twins lie in the range (within `RANGE_TIE` of each other's
+distance) the logit decides as before, and an unknown task decodes as before.
 """
 
 from __future__ import annotations
@@ -32,6 +43,7 @@ ROT, GRIP, TWIN = slice(3, 9), 9, 10     # where the rotation, the gripper logit
 MIN_SPREAD = 0.05        # metres: an axis the demonstrations barely move along is not blown up
 TOP_DOWN_COS = 0.5       # a hand whose approach axis is within 60 degrees of straight down is "top-down"
 YAW_SLACK = np.radians(15)   # decoding leaves a top-down hand's yaw alone up to 90 + 15 degrees either way
+RANGE_TIE = np.radians(1)    # twins this close in their distance to a task's yaw range: the logit decides
 
 
 @dataclass
@@ -39,11 +51,16 @@ class ActionCodec:
     mean: list[float]
     spread: list[float]
     half_turn_twins: bool = False     # a run's config without the entry decodes without twins
+    # task -> [lowest, highest] yaw (radians) of its demonstrations' top-down hands (yaw_ranges_of);
+    # a run's config without the entry decodes every task as an unknown one
+    yaw_ranges: dict[str, list[float]] | None = None
 
     @classmethod
-    def fit(cls, actions: np.ndarray, half_turn_twins: bool = True) -> ActionCodec:
+    def fit(cls, actions: np.ndarray, half_turn_twins: bool = True, tasks: list[str] | None = None) -> ActionCodec:
+        """`tasks`: each action's task, for the per-task yaw ranges (with twins only)."""
         pos = np.asarray(actions, np.float64)[:, :3]
-        return cls(pos.mean(0).tolist(), np.maximum(pos.std(0), MIN_SPREAD).tolist(), bool(half_turn_twins))
+        ranges = yaw_ranges_of(actions, tasks) if half_turn_twins and tasks is not None else None
+        return cls(pos.mean(0).tolist(), np.maximum(pos.std(0), MIN_SPREAD).tolist(), bool(half_turn_twins), ranges)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -56,8 +73,9 @@ class ActionCodec:
         grip = a[:, 6:7] > 0.5
         return torch.from_numpy(np.concatenate([pos, rot6, grip, 0 * grip], axis=1).astype(np.float32))
 
-    def decode(self, out: torch.Tensor) -> np.ndarray:
-        """[B, 11] network outputs -> [B, 7] actions (Gram-Schmidt on the rotation columns)."""
+    def decode(self, out: torch.Tensor, task: str | None = None) -> np.ndarray:
+        """[B, 11] network outputs -> [B, 7] actions (Gram-Schmidt on the rotation columns); with the
+        `task` known and in `yaw_ranges`, each top-down hand takes the twin nearer its yaw range."""
         o = out.detach().double().cpu()
         pos = o[:, :3].numpy() * np.asarray(self.spread) + np.asarray(self.mean)
         a1, a2 = o[:, 3:6], o[:, 6:9]
@@ -65,7 +83,9 @@ class ActionCodec:
         b2 = F.normalize(a2 - (b1 * a2).sum(1, keepdim=True) * b1, dim=1)
         R = torch.stack([b1, b2, torch.cross(b1, b2, dim=1)], dim=2).numpy()
         if self.half_turn_twins:
-            R = into_yaw_range(twin_where(R, o[:, TWIN].numpy() > 0))
+            R = twin_where(R, o[:, TWIN].numpy() > 0)
+            known = (self.yaw_ranges or {}).get(task)
+            R = into_task_range(R, *known) if known else into_yaw_range(R)
         rotvec = Rotation.from_matrix(R).as_rotvec()
         grip = (o[:, GRIP:GRIP + 1].numpy() > 0).astype(np.float64)
         return np.concatenate([pos, rotvec, grip], axis=1).astype(np.float32)
@@ -101,6 +121,37 @@ def into_yaw_range(R: np.ndarray) -> np.ndarray:
     lies beyond 90 + YAW_SLACK degrees either way replaced by its half-turn twin (the experts' range)."""
     yaw = np.arctan2(R[:, 1, 0], R[:, 0, 0])
     return twin_where(R, np.abs(yaw) > np.pi / 2 + YAW_SLACK)
+
+
+def hand_yaw(R: np.ndarray) -> np.ndarray:
+    """[B, 3, 3] hand rotations -> [B] yaw (radians) of the hand's x axis (robot.top_down's yaw)."""
+    return np.arctan2(R[:, 1, 0], R[:, 0, 0])
+
+
+def yaw_ranges_of(actions: np.ndarray, tasks: list[str]) -> dict[str, list[float]]:
+    """task -> [lowest, highest] yaw (radians) of its top-down actions (tasks without one: absent)."""
+    a = np.asarray(actions, np.float64)
+    if len(tasks) != len(a):
+        raise ValueError(f"yaw_ranges_of: {len(a)} actions but {len(tasks)} task names")
+    R = Rotation.from_rotvec(a[:, 3:6]).as_matrix()
+    down, yaw, names = R[:, 2, 2] < -TOP_DOWN_COS, hand_yaw(R), np.asarray(tasks)
+    return {t: [float(yaw[down & (names == t)].min()), float(yaw[down & (names == t)].max())]
+            for t in sorted(set(tasks)) if (down & (names == t)).any()}
+
+
+def into_task_range(R: np.ndarray, lowest: float, highest: float) -> np.ndarray:
+    """[B, 3, 3] hand rotations -> each top-down hand turned to its twin where the twin's yaw lies
+    nearer (by more than RANGE_TIE) to [lowest, highest] than its own: a task's demonstrated range."""
+    yaw = hand_yaw(R)
+    own, twin = _outside(yaw, lowest, highest), _outside(yaw + np.pi, lowest, highest)
+    return twin_where(R, twin < own - RANGE_TIE)
+
+
+def _outside(yaw: np.ndarray, lowest: float, highest: float) -> np.ndarray:
+    """How far (radians, on the circle) each yaw lies outside [lowest, highest]; 0 inside."""
+    centre, half = (lowest + highest) / 2, (highest - lowest) / 2
+    off = np.abs((yaw - centre + np.pi) % (2 * np.pi) - np.pi)
+    return np.maximum(off - half, 0.0)
 
 
 def action_loss(out: torch.Tensor, target: torch.Tensor, half_turn_twins: bool = False) -> tuple[torch.Tensor, dict]:

@@ -51,7 +51,7 @@ class EnsemblePolicy:
                 "train_seeds": seeds}
 
     def for_task(self, task: str) -> EnsemblePolicy:
-        return self
+        return EnsemblePolicy([p.for_task(task) for p in self.members])
 
     @torch.no_grad()
     def act(self, now: State, future: State | None, instruction: str, rng: np.random.Generator) -> np.ndarray:
@@ -61,7 +61,7 @@ class EnsemblePolicy:
             inputs = p.model.inputs([now] * k, [future] * k if future is not None else None, rng, train=False)
             outs.append(p.model(inputs, p.embed([instruction] * k)))
         codec = self.members[0].codec
-        return codec.decode(codec.average(torch.cat(outs)))[0]
+        return codec.decode(codec.average(torch.cat(outs)), self.members[0].task)[0]
 
 
 def _view(p: LoadedPolicy) -> tuple:

@@ -42,7 +42,7 @@ class PerTaskPolicy:
     def for_task(self, task: str) -> LoadedPolicy:
         if task not in self.policies:
             raise InputError(f"{self.run}: a per-task run with no model of {task!r} (it has {sorted(self.policies)})")
-        return self.policies[task]
+        return self.policies[task].for_task(task)
 
 
 def load_run(run: Path, embed: InstructionEmbedder | None = None) -> LoadedPolicy | PerTaskPolicy:

@@ -6,7 +6,7 @@ model.safetensors, written atomically). `load_policy(RUN)` rebuilds the trained 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -36,14 +36,16 @@ class LoadedPolicy:
     codec: ActionCodec
     config: dict
     embed: InstructionEmbedder
+    task: str | None = None        # the task acted on, where known (for_task): the codec's yaw range for it
 
     @property
     def needs_future(self) -> bool:
         return bool(self.model.needs_future)
 
     def for_task(self, task: str) -> LoadedPolicy:
-        """The model that acts on `task`: a shared model acts on every task (per_task.py differs)."""
-        return self
+        """The model that acts on `task`: a shared model acts on every task (per_task.py differs),
+        decoding with that task's yaw range (actions.ActionCodec.yaw_ranges)."""
+        return replace(self, task=task)
 
     @torch.no_grad()
     def act(self, now: State, future: State | None, instruction: str, rng: np.random.Generator) -> np.ndarray:
@@ -53,7 +55,7 @@ class LoadedPolicy:
         k = int(getattr(self.model, "draws", 1))
         inputs = self.model.inputs([now] * k, [future] * k if future is not None else None, rng, train=False)
         out = self.model(inputs, self.embed([instruction] * k))
-        return self.codec.decode(self.codec.average(out))[0]
+        return self.codec.decode(self.codec.average(out), self.task)[0]
 
 
 def load_policy(run: Path, embed: InstructionEmbedder | None = None) -> LoadedPolicy:

@@ -134,8 +134,8 @@ def train_one(args, cfg: dict, demos: list, out: Path) -> None:
     pairs = pairs_of(demos, bool(model.needs_future), args.lead_frames, args.toggle_lead_frames)
     if args.cross_executions and model.needs_future:
         pairs += _cross_pairs_or_fail(demos)
-    codec = ActionCodec.fit(np.stack([p.action for p in pairs if not (p.lead or p.cross)]),   # each action once
-                             half_turn_twins=args.half_turn_twins)
+    codec = ActionCodec.fit(np.concatenate([d.actions for d in demos]),     # each keyframe action once
+                             half_turn_twins=args.half_turn_twins, tasks=[d.task for d in demos for _ in d.actions])
     tc = TrainConfig(steps=args.max_steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
     if not args.quiet:
         leads, cross = sum(p.lead for p in pairs), sum(p.cross for p in pairs)

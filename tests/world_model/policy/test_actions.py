@@ -7,7 +7,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from world_model.policy.actions import ActionCodec, action_loss
+from world_model.policy.actions import ActionCodec, action_loss, yaw_ranges_of
 
 
 def top_down(yaw_deg: float) -> np.ndarray:
@@ -56,6 +56,39 @@ def test_decoding_turns_a_top_down_hand_into_the_experts_yaw_range():
     assert (Rotation.from_rotvec(side).inv() * Rotation.from_rotvec(SIDE)).magnitude() < 1e-5
     old = ActionCodec(mean=codec.mean, spread=codec.spread)                 # a run trained before twins
     assert not old.half_turn_twins and hand_yaw_deg(old.decode(out)[0]) == pytest.approx(170, abs=1e-3)
+
+
+def test_yaw_ranges_are_each_tasks_top_down_yaws():
+    a = actions(top_down(-89), top_down(10), top_down(89), top_down(-90), top_down(30), SIDE)
+    ranges = yaw_ranges_of(a, ["knife", "knife", "knife", "jar", "jar", "water"])
+    assert set(ranges) == {"knife", "jar"}                                   # a side grasp has no yaw range
+    assert np.degrees(ranges["knife"]) == pytest.approx([-89, 89], abs=1e-4)
+    assert np.degrees(ranges["jar"]) == pytest.approx([-90, 30], abs=1e-4)
+    codec = ActionCodec.fit(a, tasks=["knife"] * 3 + ["jar"] * 2 + ["water"])
+    assert codec.yaw_ranges == ranges and ActionCodec(**codec.to_dict()) == codec        # stored in the run
+    assert ActionCodec.fit(a).yaw_ranges is None
+    with pytest.raises(ValueError, match="6 actions but 2 task names"):
+        yaw_ranges_of(a, ["knife", "jar"])
+
+
+def test_decoding_for_a_task_takes_the_twin_inside_its_range():
+    """Knife grasps span the cut ([-90, 90)); jar grasps [-45, 45] and the twist to -90 (a habit at
+    the cut's edge). Hand-worked: yaw 100 is 10 outside the knife's range, its twin -80 inside ->
+    -80, and -95 -> 85 likewise (the old rule keeps both: under 105). For the jar -95 is 5 outside,
+    its twin 85 40 outside -> stays; 100 is 55 outside, -80 inside -> -80."""
+    demos = actions(top_down(-90), top_down(89.9), top_down(-45), top_down(45), top_down(-90))
+    codec = ActionCodec.fit(demos, tasks=["knife", "knife", "jar", "jar", "jar"])
+    asked = actions(top_down(100), top_down(-95), top_down(-95), top_down(20))
+    out = codec.encode(asked)
+    out[:, 10] = -5.0                                                        # the logit: no twin
+    yaws = lambda task: [hand_yaw_deg(x) for x in codec.decode(out, task)]   # noqa: E731
+    assert yaws("knife")[:2] == pytest.approx([-80, 85], abs=1e-3)
+    assert yaws("jar")[:2] == pytest.approx([-80, -95], abs=1e-3)
+    assert yaws(None)[:2] == pytest.approx([100, -95], abs=1e-3)             # unknown task: as before
+    assert yaws("open_box")[:2] == pytest.approx([100, -95], abs=1e-3)       # a task it has no range of
+    wide = ActionCodec(codec.mean, codec.spread, True, {"any": [-np.pi, np.pi]})
+    out[3, 10] = 5.0                                                         # both twins inside: the logit
+    assert hand_yaw_deg(wide.decode(out, "any")[3]) == pytest.approx(-160, abs=1e-3)
 
 
 def test_average_of_twin_draws_is_a_grasp_not_a_cancellation():

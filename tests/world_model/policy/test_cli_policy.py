@@ -17,6 +17,7 @@ def test_train_then_evaluate(pick_demos, tmp_path, capsys):
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["policy"]["model"] == "pointnet_id" and cfg["train_seeds"] and cfg["height"] == 32
     assert cfg["train"]["lead_frames"] == 2                                    # the default: lead states on
+    assert set(cfg["codec"]["yaw_ranges"]) == {"pick_and_place"}             # the task's top-down yaws
     assert (run / "checkpoints" / "step-000003" / "model.safetensors").is_file()
     out = tmp_path / "eval.json"
     assert main(["policy", "evaluate", str(run), "--tasks", "pick_and_place", "--episodes", "2", "--json",

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from scipy.spatial.transform import Rotation
 
 from world_model.policy.actions import ActionCodec
 from world_model.policy.demos import load_demos
@@ -195,6 +196,30 @@ def test_acting_averages_point_draws(pick_demos, tmp_path):
     pol.model.draws = 1
     single = [pol.act(p.now, p.future, p.instruction, np.random.default_rng(s)) for s in range(4)]
     assert np.std(np.stack(act)[:, :3], axis=0).sum() < np.std(np.stack(single)[:, :3], axis=0).sum()
+
+
+def test_acting_for_a_task_decodes_with_its_yaw_range(pick_demos, tmp_path):
+    """for_task(task) decodes with that task's yaw range: a range around the twin of the yaw the
+    model outputs turns its action into that twin; the policy it came from is unchanged."""
+    from world_model.policy.run_folder import load_policy, save_run
+
+    demos = load_demos(pick_demos, ["front"])
+    m, codec, pairs, hist = _train(demos, "pointnet_id", steps=10)
+    cfg = {"policy": {"model": "pointnet_id", "preset": "tiny", "noise": 0.0, "points": 128},
+           "codec": codec.to_dict(), "cameras": ["front"], "height": 32, "width": 32}
+    save_run(tmp_path / "run", 10, m, cfg, hist)
+    pol = load_policy(tmp_path / "run", EMBED)
+    p = pairs[1]
+    plain = pol.act(p.now, p.future, p.instruction, np.random.default_rng(0))
+    R = Rotation.from_rotvec(plain[3:6]).as_matrix()
+    assert R[2, 2] < -0.5                                                    # a top-down hand (pick and place)
+    twin_yaw = np.arctan2(R[1, 0], R[0, 0]) + np.pi
+    pol.codec.yaw_ranges = {"t": [twin_yaw - 0.1, twin_yaw + 0.1]}
+    turned = pol.for_task("t").act(p.now, p.future, p.instruction, np.random.default_rng(0))
+    assert pol.task is None and pol.for_task("t").task == "t"
+    assert np.allclose(turned[:3], plain[:3]) and turned[6] == plain[6]
+    off = (Rotation.from_rotvec(turned[3:6]).inv() * Rotation.from_rotvec(plain[3:6])).magnitude()
+    assert np.degrees(off) == pytest.approx(180, abs=1e-3)
 
 
 def test_demo_gripper_flags_match_the_environment(pick_demos):
