@@ -42,6 +42,7 @@ from .states import (
     CLOUD_CENTRE,
     CLOUD_SCALE,
     State,
+    cache_changes,
     gripper_closed_now,
     hand_now,
     relative_noise,
@@ -119,6 +120,11 @@ class PointCloudID(nn.Module):
     def set_position_normalisation(self, mean, spread) -> None:
         self.position_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
         self.position_spread.copy_(torch.as_tensor(spread, dtype=torch.float32))
+
+    def prepare(self, pairs: list, progress: bool = False) -> None:
+        """Before training: every pair's change features at once, without keeping the KD-trees."""
+        if self.change:
+            cache_changes([(p.now, p.future) for p in pairs], progress)
 
     def inputs(self, now: list[State], future: list[State], rng: np.random.Generator, train: bool) -> dict:
         out = {"now": self._clouds(now, future, rng, train), "future": self._clouds(future, now, rng, train)}

@@ -12,6 +12,8 @@ the same cloud up to the table's side faces.
 
 from __future__ import annotations
 
+import sys
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -88,6 +90,28 @@ class State:
     def image(self, camera: str) -> np.ndarray:
         """[3, H, W] float32 in [0, 1] of one camera."""
         return np.ascontiguousarray(self.views[camera].rgb.transpose(2, 0, 1), np.float32) / 255.0
+
+
+def cache_changes(pairs: list[tuple[State, State]], progress: bool = False) -> None:
+    """Compute every change_feature the pairs will ask for (each state against its partner, both
+    ways), one KD-tree at a time, and drop each tree once its partners are done: training then holds
+    the features but not the trees (about 40 % of a pointnet_id training's memory, docs/policy.md).
+    The features are the ones computed lazily otherwise, so training is byte for byte the same; a
+    state met later (acting) builds its tree again when asked."""
+    partners: dict[int, tuple[State, list[State]]] = {}
+    for a, b in pairs:
+        for tree_of, queried in ((b, a), (a, b)):
+            partners.setdefault(id(tree_of), (tree_of, []))[1].append(queried)
+    start = time.perf_counter()
+    for i, (tree_of, queried) in enumerate(partners.values(), 1):
+        for state in queried:
+            state.change_against(tree_of)
+        tree_of._tree = None
+        if progress and (i % 500 == 0 or i == len(partners)):
+            rate = i / max(time.perf_counter() - start, 1e-9)
+            print(f"\rchange features: {i}/{len(partners)} states  {rate:.0f} states/s  ETA "
+                  f"{(len(partners) - i) / rate:.0f} s", end="\n" if i == len(partners) else "",
+                  file=sys.stderr, flush=True)
 
 
 def gripper_closed_now(states: list[State]) -> np.ndarray:

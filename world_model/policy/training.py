@@ -96,6 +96,8 @@ def train_model(model: PolicyModel, pairs: list[Pair], codec: ActionCodec, embed
     rng = np.random.default_rng(cfg.seed)
     if hasattr(model, "set_position_normalisation"):      # models that output world positions (pointnet vote)
         model.set_position_normalisation(codec.mean, codec.spread)
+    if hasattr(model, "prepare"):                         # per-pair caches built once (pointnet: change features)
+        model.prepare(pairs, progress)
     targets = codec.encode(np.stack([p.action for p in pairs]))
     text = embed([p.instruction for p in pairs])
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)

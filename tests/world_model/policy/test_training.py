@@ -99,6 +99,25 @@ def test_same_seed_same_weights_and_actions(pick_demos):
     assert np.array_equal(_predict(*a[:3]), _predict(*b[:3]))
 
 
+def test_change_features_cached_up_front_train_the_same_without_the_trees(pick_demos):
+    """train_model computes every pair's change features before the first step (pointnet.prepare)
+    and drops the KD-trees: the weights come out identical to the lazy computation's, and no
+    state keeps a tree."""
+    prepared = _train(load_demos(pick_demos, ["front"]), "pointnet_id", steps=5)
+    pairs = prepared[2]
+    assert all(s._tree is None for p in pairs for s in (p.now, p.future))
+    assert all(id(p.future) in p.now._changes and id(p.now) in p.future._changes for p in pairs)
+    lazy_pairs = pairs_of(load_demos(pick_demos, ["front"]))
+    torch.manual_seed(0)
+    lazy = make_policy({"model": "pointnet_id", "preset": "tiny", "noise": 0.0, "points": 128})
+    lazy.prepare = lambda pairs, progress: None                                      # the lazy path, as before
+    train_model(lazy, lazy_pairs, prepared[1], EMBED, TrainConfig(steps=5, batch_size=16, lr=3e-3, seed=0),
+                progress=False)
+    assert any(s._tree is not None for p in lazy_pairs for s in (p.now, p.future))
+    for (name, a), b in zip(prepared[0].state_dict().items(), lazy.state_dict().values()):
+        assert torch.equal(a, b), name
+
+
 def test_policy_names_tell_variants_apart():
     from world_model.policy.protocol import policy_name
 
