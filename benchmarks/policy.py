@@ -23,10 +23,10 @@ training the tiny preset ~10 steps/s (pointnet_id) to 30-60 steps/s (the others)
 processes at once (one core each); evaluating ~10 episodes per minute per process (the expert, the replay
 and four policies each). The defaults (nine tasks, 50 scenes x 2 executions = 900 demos, 4 x 8000
 steps, 270 episodes): build 20.3 (while two other trainings shared the cores; 450 demos alone took
-7.0) + training 15.2 wall + evaluation 12.6 = 48 minutes, inside the issue's 2 hours (`--ensemble 3`
+7.0) + training 17.1 wall + evaluation 14.4 = 52 minutes, inside the issue's 2 hours (`--ensemble 3`
 adds about 2 x 15 CPU minutes of training; `pointnet_id_per_task` about 40 minutes wall). Memory: a
-pointnet_id training on the 900 demos holds about 12 GB (every state's cloud, KD-tree and change
-features are cached), so two at once do not fit in 24 GB (`--ensemble` there: `--jobs 1`). 50
+pointnet_id training on the 900 demos peaks at 6.6 GiB (every state's cloud and change features;
+the KD-trees are dropped once the features are computed: 12 GB before), so two at once fit in 24 GB. 50
 demos, not 30: open drawer, open jar, put knife and sweep each gained 1-2 of 30 episodes. 30
 episodes per task, not 10: at 10, one failure more or less moves a task across the 90 % target (the
 Wilson interval of 9/10 is 60-98 %).
@@ -113,7 +113,7 @@ def main(argv=None) -> int:
     ap.add_argument("--ensemble", type=int, default=0,
                     help="also evaluate pointnet_id as an ensemble of this many training seeds (--seed, --seed + 1, "
                          "...; the row pointnet_id/ensemble-N; 0: none). With --executions 2 a pointnet_id training "
-                         "holds about 12 GB: on a 24 GB machine give --jobs 1 (two at once were OOM-killed)")
+                         "peaks at about 6.6 GiB (two at once fit in 24 GB)")
     ap.add_argument("--jobs", type=int, default=2,
                     help="processes at once, one thread each: models in training, tasks in evaluation")
     ap.add_argument("--size", type=int, default=64, help="image height and width")
