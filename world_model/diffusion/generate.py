@@ -213,14 +213,18 @@ def run(args) -> int:
     print(f"wrote {out} (one sample) and {out / 'preview.mp4'}"
           + (f"; TesserAct layout in {out / 'tesseract'}" if args.layout == "tesseract" else ""))
     if args.reconstruct:
-        from world_model.cli import main
-
-        # The generated depth is relative: --near/--far say which metres its 0 and 1 stand for;
-        # without them reconstruct fits the range from the normals (a fixed 0.5/2 m guess made
-        # generated arms jump deeper: issue 18).
-        planes = [a for name in ("near", "far") if getattr(args, name) is not None
-                  for a in (f"--{name}", str(getattr(args, name)))]
-        code = main(["reconstruct", str(out), "--out", str(out / "recon"), *planes])
-        if code:
-            return code
+        return _reconstruct(out, args.near, args.far)
     return 0
+
+
+def _reconstruct(sample: Path, near: float | None, far: float | None) -> int:
+    """`world-model reconstruct SAMPLE --out SAMPLE/recon`, called directly (not through the CLI:
+    the CLI imports this module). The generated depth is relative: near/far say which metres its 0
+    and 1 stand for; without them reconstruct fits the range from the normals (a fixed 0.5/2 m
+    guess made generated arms jump deeper: issue 18)."""
+    from world_model.reconstruct import run as reconstruct
+
+    parser = argparse.ArgumentParser(prog="world-model reconstruct")
+    reconstruct.add_arguments(parser)   # the verb's own defaults for every other option
+    planes = [a for name, v in (("near", near), ("far", far)) if v is not None for a in (f"--{name}", str(v))]
+    return reconstruct.run(parser.parse_args([str(sample), "--out", str(sample / "recon"), *planes]))
