@@ -1,6 +1,8 @@
 """The import graph: no cycle between files or between folders (lazy imports inside functions
 count too: a cycle postponed to call time is still a cycle), and `dataengine` never imports
-`world_model`. Read from the source with `ast`, so nothing is executed."""
+`world_model`. Imports by name count as well: the `world-model` CLI's verb table names the
+modules it loads with `importlib` (NAME_TABLES). Read from the source with `ast`, so nothing is
+executed."""
 
 from __future__ import annotations
 
@@ -29,25 +31,55 @@ def _resolve(node: ast.ImportFrom, here: str, is_pkg: bool) -> str:
     return ".".join(base + ([node.module] if node.module else []))
 
 
+# Modules that import by name (importlib), each with the module-level table holding the names:
+# those names are imports too. dataengine.plugins imports what pyproject's entry points and
+# DATAENGINE_PLUGINS name at run time (plug-ins, third-party by design): not read here.
+NAME_TABLES = {"world_model.cli": "VERBS"}
+NAMES_FROM_ENTRY_POINTS = {"dataengine.plugins"}
+
+
+def _calls_import_module(tree: ast.AST) -> bool:
+    return any(isinstance(n, ast.Call) and isinstance(n.func, (ast.Attribute, ast.Name))
+               and getattr(n.func, "attr", getattr(n.func, "id", None)) == "import_module"
+               for n in ast.walk(tree))
+
+
+def _table_modules(tree: ast.Module, table: str, mods: dict[str, Path]) -> list[str]:
+    """Project modules named by string constants in the module-level assignment `table = ...`."""
+    values = [node.value for node in tree.body if isinstance(node, (ast.Assign, ast.AnnAssign))
+              and table in {t.id for t in getattr(node, "targets", [getattr(node, "target", None)])
+                            if isinstance(t, ast.Name)}]
+    assert values, f"no table {table} at the top level"
+    return [n.value for v in values for n in ast.walk(v)
+            if isinstance(n, ast.Constant) and isinstance(n.value, str) and n.value in mods]
+
+
+def _imported(node: ast.AST, name: str, is_pkg: bool, mods: dict[str, Path]) -> list[str]:
+    if isinstance(node, ast.Import):
+        return [a.name for a in node.names]
+    if isinstance(node, ast.ImportFrom):
+        base = _resolve(node, name, is_pkg)
+        return [f"{base}.{a.name}" if f"{base}.{a.name}" in mods else base for a in node.names]
+    return []
+
+
 def import_graph() -> dict[str, set[str]]:
     """module -> project modules it imports (a `from pkg import name` naming a submodule counts
-    as importing that submodule; importing `a.b.c` also imports the packages `a.b` and `a`)."""
+    as importing that submodule; importing `a.b.c` also imports the packages `a.b` and `a`; a
+    module importing by name imports the project modules its NAME_TABLES table names)."""
     mods = _modules()
     graph: dict[str, set[str]] = {m: set() for m in mods}
     for name, path in mods.items():
         is_pkg = path.name == "__init__.py"
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
-            targets = []
-            if isinstance(node, ast.Import):
-                targets = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                base = _resolve(node, name, is_pkg)
-                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in mods else base for a in node.names]
-            for t in targets:
-                while t and t not in mods:
-                    t = t.rpartition(".")[0]
-                if t and t != name and not name.startswith(t + "."):   # a package's own parents: not a cycle
-                    graph[name].add(t)
+        tree = ast.parse(path.read_text(), str(path))
+        targets = [t for node in ast.walk(tree) for t in _imported(node, name, is_pkg, mods)]
+        if name in NAME_TABLES:
+            targets += _table_modules(tree, NAME_TABLES[name], mods)
+        for t in targets:
+            while t and t not in mods:
+                t = t.rpartition(".")[0]
+            if t and t != name and not name.startswith(t + "."):   # a package's own parents: not a cycle
+                graph[name].add(t)
     return graph
 
 
@@ -108,6 +140,21 @@ def test_dataengine_never_imports_world_model():
     bad = sorted(f"{a} -> {b}" for a, bs in import_graph().items() if a.startswith("dataengine")
                  for b in bs if b.startswith("world_model"))
     assert not bad, bad
+
+
+def test_graph_sees_the_verbs_the_cli_imports_by_name():
+    # world_model/cli.py loads its verbs with importlib: without these edges a verb calling
+    # back into the CLI would be a cycle the test cannot see.
+    from world_model.cli import VERBS
+
+    edges = import_graph()["world_model.cli"]
+    assert {module for module, _ in VERBS.values()} <= edges, edges
+
+
+def test_every_import_by_name_is_declared():
+    # A new importlib caller must say where its names come from, or its edges go unseen.
+    callers = {name for name, path in _modules().items() if _calls_import_module(ast.parse(path.read_text()))}
+    assert callers == set(NAME_TABLES) | NAMES_FROM_ENTRY_POINTS, callers
 
 
 def test_cycle_finder_finds_a_hand_made_cycle():
