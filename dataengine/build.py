@@ -24,7 +24,7 @@ from .executors import make_executor
 from .manifest import MANIFEST, build_manifest, write_manifest
 from .pipeline import PROGRESS_DIR, SHARD_DIR, TaskResult, load_record
 from .plan import Task, plan_tasks
-from .recipe import Recipe, load_recipe
+from .recipe import Recipe
 from .safe_paths import output_error
 from .shards import temp_name
 from .store import make_store
@@ -204,8 +204,3 @@ def _check_failure_budget(recipe: Recipe, results: dict) -> None:
     if recipe.max_failures is not None and failed > recipe.max_failures:
         raise BuildError(f"{failed} episodes failed, more than max_failures={recipe.max_failures}; "
                          f"first: {next(f for r in results.values() for f in r.failures)['error']}")
-
-
-def build_recipe(path: str | Path, out=None, overwrite=False, progress=True, **overrides) -> BuildSummary:
-    """Load a recipe file and build it (the Python API behind `dataengine build`)."""
-    return build(load_recipe(path, overrides or None), out, overwrite, progress)

@@ -109,12 +109,6 @@ def normal_metrics(pred, gt, mask=None) -> dict[str, float]:
             "pct_11_25": float(100.0 * np.mean(err < 11.25))}
 
 
-def depth_metrics(pred, gt, mask=None, align="none") -> dict[str, float]:
-    """AbsRel, delta1 and delta2 in one dict (align='scale_shift' for relative depth)."""
-    return {"abs_rel": abs_rel(pred, gt, mask, align), "delta1": delta1(pred, gt, mask, align),
-            "delta2": delta2(pred, gt, mask, align)}
-
-
 def chamfer_l1(a: np.ndarray, b: np.ndarray) -> float:
     """Symmetric Chamfer L1: mean nearest-neighbour Euclidean distance a->b plus b->a, halved.
 
