@@ -8,7 +8,7 @@ from world_model.reconstruct.metrics import made
 from world_model.reconstruct.bini import REFERENCE_SOLVER, BiniProblem, bini, solve_bini
 from world_model.reconstruct.diligent import diligent_dir, load_object
 
-from tests.world_model.test_bini import H, K, W, _plane, _sphere_on_wall
+from tests.world_model.reconstruct.test_bini import H, K, W, _plane, _sphere_on_wall
 
 torch = pytest.importorskip("torch")
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
