@@ -8,11 +8,13 @@ name of the model whose layout it is (one class, registered twice in pyproject.t
 is exactly TesserAct's, so there is nothing to preset). A type of its own, so `video` recipes keep
 their identity. Conventions are converted to ours (relative depth with 0 = near, normals in the
 OpenCV camera frame) and provenance records what they were. `join_rgbdn` / `write_rgbdn_video`
-write the layout (the inverse of `split_rgbdn`).
+write the layout (the inverse of `split_rgbdn`); `write_tesseract_episode` writes one episode as
+TesserAct's inference does (video + sidecar), as `world-model generate --layout tesseract` uses it.
 """
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -63,6 +65,23 @@ def write_rgbdn_video(path: Path, frames: np.ndarray, fps: float, crf: int = 12)
     tmp.write_bytes(data)
     os.replace(tmp, path)
     return path
+
+
+def write_tesseract_episode(folder: Path, episode) -> Path:
+    """An episode's first camera as TesserAct's inference writes it: FOLDER/<episode_id>.mp4 (the
+    side-by-side H.264 video) and FOLDER/<episode_id>.json, the sidecar that `instruction_file:
+    sidecar` reads (instruction, embodiment). Returns the video's path."""
+    from ..shards import atomic_write_bytes
+
+    cam = episode.cameras[0]
+    if cam.depth is None or cam.normal is None:
+        raise InputError(f"episode {episode.episode_id}: TesserAct's layout needs depth and normals")
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    sidecar = {"instruction": episode.instruction, "embodiment": episode.embodiment}
+    atomic_write_bytes(folder / f"{episode.episode_id}.json", json.dumps(sidecar, indent=1).encode())
+    return write_rgbdn_video(folder / f"{episode.episode_id}.mp4",
+                             join_rgbdn(cam.rgb, cam.depth, cam.normal), episode.fps)
 
 
 class RGBDNVideoSource(VideoSource):

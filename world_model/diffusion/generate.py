@@ -118,7 +118,9 @@ def generate(run: Path, image: Path, instruction: str, out: Path, embodiment: st
     out = write_episodes([episode], out, "generated", seed=seed, description=description)
     _preview(out / "preview.mp4", episode.cameras[0])
     if layout == "tesseract":
-        _write_tesseract(out / "tesseract", episode)
+        from dataengine.sources.rgbdn_video import write_tesseract_episode
+
+        write_tesseract_episode(out / "tesseract", episode)
     (out / "generation.json").write_text(json.dumps(description, indent=1, sort_keys=True))
     return out
 
@@ -163,19 +165,6 @@ def _preview(path: Path, cam) -> None:
             frame.append(normals_to_rgb(normals_to_opengl(cam.normal[t])))
         writer.write(cv2.cvtColor(np.concatenate(frame, axis=1), cv2.COLOR_RGB2BGR))
     writer.release()
-
-
-def _write_tesseract(folder: Path, episode) -> Path:
-    """The sample as TesserAct's inference writes it: one side-by-side H.264 video (and a sidecar
-    the `tesseract` source's `instruction_file: sidecar` reads)."""
-    from dataengine.sources.rgbdn_video import join_rgbdn, write_rgbdn_video
-
-    cam = episode.cameras[0]
-    folder.mkdir(parents=True, exist_ok=True)
-    sidecar = {"instruction": episode.instruction, "embodiment": episode.embodiment}
-    (folder / f"{episode.episode_id}.json").write_text(json.dumps(sidecar, indent=1))
-    return write_rgbdn_video(folder / f"{episode.episode_id}.mp4",
-                             join_rgbdn(cam.rgb, cam.depth, cam.normal), episode.fps)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -11,7 +11,7 @@ import numpy as np
 from dataengine import open_dataset
 from dataengine.build import build
 from dataengine.recipe import parse_recipe
-from dataengine.sources.rgbdn_video import join_rgbdn, split_rgbdn, write_rgbdn_video
+from dataengine.sources.rgbdn_video import join_rgbdn, split_rgbdn, write_rgbdn_video, write_tesseract_episode
 
 from .real_media import sliding_frames
 
@@ -63,17 +63,19 @@ def test_a_written_tesseract_video_reads_back_through_the_tesseract_source(tmp_p
 
 
 def test_generate_layout_tesseract_reads_back_through_annotate(tmp_path, capsys):
-    """generate's own writer (`--layout tesseract`) -> `dataengine annotate --layout tesseract`."""
+    """generate's writer (`--layout tesseract`: write_tesseract_episode) -> `dataengine annotate
+    --layout tesseract`; no temporary file is left beside the video and its sidecar."""
     from dataengine.cli import main
     from dataengine.episode import CameraClip, Episode
     from dataengine.geometry import intrinsics_from_fov
-    from world_model.diffusion.generate import _write_tesseract
 
     rgb, rel, n = _geometry()
     cam = CameraClip("generated", rgb, intrinsics_from_fov(W, H, 60), np.tile(np.eye(4), (T, 1, 1)),
                      depth=rel, depth_kind="relative", normal=n)
-    _write_tesseract(tmp_path / "tess", Episode("gen-first", "generated", 0, 8.0, "push the ball", "franka_panda",
-                                                [cam]))
+    video = write_tesseract_episode(tmp_path / "tess", Episode("gen-first", "generated", 0, 8.0, "push the ball",
+                                                               "franka_panda", [cam]))
+    assert sorted(p.name for p in (tmp_path / "tess").iterdir()) == ["gen-first.json", "gen-first.mp4"]
+    assert video == tmp_path / "tess" / "gen-first.mp4"
     assert main(["annotate", str(tmp_path / "tess"), "--layout", "tesseract", "--instruction-file", "sidecar",
                  "--out", str(tmp_path / "ds"), "--workers", "0", "--quiet"]) == 0
     assert "depth: 1/1 episodes (rgbdn_side_by_side_video)" in capsys.readouterr().out
@@ -81,3 +83,18 @@ def test_generate_layout_tesseract_reads_back_through_annotate(tmp_path, capsys)
     assert item["instruction"] == "push the ball" and item["embodiment"] == "franka_panda"
     assert np.abs(item["depth"][:, 0].numpy() - rel).mean() < 0.01
     assert np.median(_angles(item["normal"].permute(0, 2, 3, 1).numpy(), n)) < 2.0
+
+
+def test_tesseract_episode_without_normals_is_refused_before_writing(tmp_path):
+    import pytest
+
+    from dataengine.episode import CameraClip, Episode
+    from dataengine.errors import InputError
+    from dataengine.geometry import intrinsics_from_fov
+
+    rgb, rel, _ = _geometry()
+    cam = CameraClip("generated", rgb, intrinsics_from_fov(W, H, 60), np.tile(np.eye(4), (T, 1, 1)),
+                     depth=rel, depth_kind="relative")
+    with pytest.raises(InputError, match="gen-rgb: TesserAct's layout needs depth and normals"):
+        write_tesseract_episode(tmp_path / "tess", Episode("gen-rgb", "generated", 0, 8.0, "x", "franka_panda", [cam]))
+    assert not (tmp_path / "tess").exists()
