@@ -34,7 +34,7 @@ class ModelConfig:
     sample_width: int
     patch: int = 2
     dn_hidden: int | None = None    # DN head width (default: width / 4, as released)
-    learned_positions: bool = False  # CogVideoX-5b-I2V adds learned positions to RoPE
+    learned_positions: bool = False  # CogVideoX-5b-I2V's learned positions beside RoPE (the release drops them)
 
     @property
     def width(self) -> int:
@@ -51,10 +51,12 @@ PRESETS: dict[str, ModelConfig] = {
                          max_text_tokens=32, time_embed_dim=256, sample_frames=13, sample_height=32,
                          sample_width=32),
     # the paper's: CogVideoX-5b-I2V (42 layers, 48 x 64 heads, T5-XXL text, VAE latents of 16
-    # channels, 49 frames 480x640 -> 13 x 60 x 80 latents)
+    # channels, 49 frames 480x640 -> 13 x 60 x 80 latents). RoPE only, as released: the release
+    # drops the base's learned positions (fixed to its 60 x 90 grid), so it trains and samples at
+    # 480x640 and other sizes; 60 x 90 stays the grid RoPE positions are cropped from.
     "paper": ModelConfig(layers=42, heads=48, head_dim=64, latent_channels=16, text_dim=4096,
                          max_text_tokens=226, time_embed_dim=512, sample_frames=13, sample_height=60,
-                         sample_width=90, learned_positions=True),
+                         sample_width=90),
 }
 
 
