@@ -20,7 +20,7 @@ from __future__ import annotations
 import json
 import logging
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
@@ -39,6 +39,7 @@ from .meta_check import MAX_FRAMES, MAX_SIDE
 from .seeds import derive_seed
 from .shards import iter_tar_samples
 from .skip_log import SkipLog
+from .verify_values import value_problems
 
 log = logging.getLogger(__name__)
 DEFAULT_MODALITIES = ("rgb", "depth", "normal")
@@ -49,6 +50,8 @@ class ShardRef:
     url: str
     samples: int | None = None   # known from a manifest; None for bare URLs
     split: str | None = None
+    # the manifest's key list, read once when the dataset is opened (duplicate_owners), then dropped
+    keys: tuple[str, ...] | None = field(default=None, compare=False, repr=False)
 
 
 def resolve_shards(source, split: str | Sequence[str] | None = None) -> list[ShardRef]:
@@ -60,7 +63,8 @@ def resolve_shards(source, split: str | Sequence[str] | None = None) -> list[Sha
         is_url = "://" in text or text.startswith("pipe:")
         if text.endswith(".json") or (not is_url and Path(text).is_dir()) or _is_remote_dataset(text):
             store, manifest = read_manifest(text)
-            refs = [ShardRef(store.join(s["path"]), s["samples"], s.get("split")) for s in manifest["shards"]]
+            refs = [ShardRef(store.join(s["path"]), s["samples"], s.get("split"), _listed_keys(s))
+                    for s in manifest["shards"]]
         elif "{" in text:
             import braceexpand
 
@@ -77,6 +81,28 @@ def resolve_shards(source, split: str | Sequence[str] | None = None) -> list[Sha
             raise InputError("split= needs a dataset folder or manifest (bare shard URLs carry no split)")
         refs = [r for r in refs if r.split in wanted]
     return refs
+
+
+def _listed_keys(entry: dict) -> tuple[str, ...] | None:
+    keys = entry.get("keys")
+    if isinstance(keys, list) and all(isinstance(k, str) for k in keys):
+        return tuple(keys)
+    return None   # an older or malformed list: duplicates are then found while reading
+
+
+def duplicate_owners(refs: list[ShardRef]) -> dict[str, tuple[str, int]]:
+    """key -> (shard, index) of its first stored occurrence, for the keys the manifests list more
+    than once (only those are kept: a dataset of unique keys costs nothing while reading)."""
+    counts: dict[str, int] = {}
+    for r in refs:
+        for k in r.keys or ():
+            counts[k] = counts.get(k, 0) + 1
+    owners: dict[str, tuple[str, int]] = {}
+    for r in refs:
+        for i, k in enumerate(r.keys or ()):
+            if counts[k] > 1 and k not in owners:
+                owners[k] = (r.url, i)
+    return owners
 
 
 def _is_remote_dataset(text: str) -> bool:
@@ -133,6 +159,7 @@ class ClipDataset(IterableDataset):
     max_sample_bytes: int = MAX_SAMPLE_DECODED_BYTES
     error_log: str | None = None     # where skipped samples are recorded (None: a temporary file)
     _skips: SkipLog | None = field(default=None, init=False, repr=False)
+    _first_of: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self):
         super().__init__()
@@ -143,6 +170,8 @@ class ClipDataset(IterableDataset):
             if unknown:
                 raise ValueError(f"unknown modalities {sorted(unknown)}; known: {MODALITIES}")
         check_options(self)
+        self._first_of = duplicate_owners(self.shards)
+        self.shards = [replace(r, keys=None) for r in self.shards]
         if self.on_error == "skip":
             self._skips = SkipLog(self.error_log)
 
@@ -196,6 +225,7 @@ class ClipDataset(IterableDataset):
         return items
 
     def _read(self, slices, part, parts) -> Iterator[tuple[str, str, dict]]:
+        delivered: dict[str, str] = {}   # key -> shard, this worker's pass (duplicate keys)
         for ref, first, stop in slices:
             seen = 0   # samples of this shard read so far
             try:
@@ -203,7 +233,8 @@ class ClipDataset(IterableDataset):
                     seen = i + 1
                     if stop is not None and i >= stop:
                         break
-                    if (first >= 0 and i >= first) or (first < 0 and i % parts == part):
+                    if ((first >= 0 and i >= first) or (first < 0 and i % parts == part)) \
+                            and self._unique(ref.url, i, key, delivered):
                         yield ref.url, key, members
                 if stop is not None and seen < stop:
                     raise ShardError(f"{ref.url}: shard ends after {seen} samples, the manifest "
@@ -212,11 +243,29 @@ class ClipDataset(IterableDataset):
                 lost = None if stop is None else max(0, stop - max(first, seen))
                 self._error(exc, lost)
 
+    def _unique(self, url: str, index: int, key: str, delivered: dict[str, str]) -> bool:
+        """False (after the error policy) for a key stored twice: the first stored occurrence
+        wins, from the manifests' key lists; without them, the first this worker reads."""
+        owner = self._first_of.get(key)
+        if owner is not None and owner != (url, index):
+            first = f"{owner[0]} sample {owner[1]}"
+        elif key in delivered:
+            first = delivered[key]
+        else:
+            delivered[key] = url
+            return True
+        self._error(FormatError(f"{url}: sample {key!r}: duplicate sample key (first stored in "
+                                f"{first}); keys must be unique within a dataset"))
+        return False
+
     def _decode(self, url: str, key: str, members: dict) -> dict | None:
         where = f"{url}: sample {key!r}"
         try:
             try:
                 out = decode_sample(members, where, self.modalities, key, self.max_sample_bytes)
+                problems = value_problems(out, where)   # the samples `verify` calls bad
+                if problems:
+                    raise FormatError(problems[0])
                 meta = out["meta"]
                 idx = select_frames(meta, self.num_frames, self.clip_len, self.frame_stride,
                                     self.clip_start, self.keyframes_only,

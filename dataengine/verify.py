@@ -13,6 +13,7 @@ from .format import decode_sample
 from .modalities import ARRAYS
 from .manifest import read_manifest
 from .shards import iter_tar_samples, open_stream
+from .verify_values import value_problems
 
 
 @dataclass
@@ -38,7 +39,8 @@ def sha256_url(url: str) -> str:
 
 
 def check_sample(dec: dict, where: str) -> list[str]:
-    """Format checks beyond decoding: shapes agree with meta, depth valid, normals unit length."""
+    """Format checks beyond decoding: shapes agree with meta, then the value checks the loader
+    shares (dataengine/verify_values.py: depth finite and >= 0, normals unit length)."""
     meta, problems = dec["meta"], []
     T, H, W = meta["num_frames"], meta.get("height"), meta.get("width")
     for name in ARRAYS:
@@ -49,15 +51,7 @@ def check_sample(dec: dict, where: str) -> list[str]:
     K = np.asarray(meta["K"])
     if K.shape != (3, 3) or K[0, 0] <= 0 or K[1, 1] <= 0:
         problems.append(f"{where}: K is not a valid pinhole matrix")
-    if "depth" in dec:
-        d = dec["depth"]
-        if not np.isfinite(d).all() or (meta["depth"]["kind"] == "metric" and (d < 0).any()):
-            problems.append(f"{where}: depth has non-finite or negative values")
-    if "normal" in dec:
-        n = np.linalg.norm(dec["normal"], axis=-1)
-        bad = (n > 0.5) & (np.abs(n - 1) > 1e-3)
-        if bad.any():
-            problems.append(f"{where}: {int(bad.sum())} normals are not unit length")
+    problems += value_problems(dec, where)   # the loader refuses the same samples
     for name in ("action", "state"):
         if name in meta and len(meta[name]) != T:
             problems.append(f"{where}: {name} has {len(meta[name])} rows, expected {T}")

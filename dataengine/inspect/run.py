@@ -51,15 +51,19 @@ def inspect(source: str | None = None, recipe: str | None = None, samples: int |
     if samples is not None and keys:
         raise InputError("inspect: --samples and --keys exclude each other")
     out = open_recording("dataengine_inspect", save, spawn, serve, port)
-    if recipe is not None:
-        ep = first_episode(recipe)
-        log_episode(out.rec, ep, max_points)
-        lines = [f"logged episode {ep.episode_id} ({len(ep.cameras)} cameras, {ep.num_frames} "
-                 f"frames) of {recipe}"]
-    else:
-        keys_logged = log_dataset(out.rec, source, DEFAULT_SAMPLES if samples is None and not keys
-                                  else samples, keys, max_points)
-        lines = [f"logged {len(keys_logged)} samples: {', '.join(keys_logged)}"]
+    try:
+        if recipe is not None:
+            ep = first_episode(recipe)
+            log_episode(out.rec, ep, max_points)
+            lines = [f"logged episode {ep.episode_id} ({len(ep.cameras)} cameras, {ep.num_frames} "
+                     f"frames) of {recipe}"]
+        else:
+            keys_logged = log_dataset(out.rec, source, DEFAULT_SAMPLES if samples is None and not keys
+                                      else samples, keys, max_points)
+            lines = [f"logged {len(keys_logged)} samples: {', '.join(keys_logged)}"]
+    except BaseException:
+        out.abort()   # a bad shard half-way: no recording of the samples before it under OUT.rrd
+        raise
     lines += out.notes
     for line in lines:
         print(line, flush=True)

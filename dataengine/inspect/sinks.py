@@ -28,6 +28,7 @@ from pathlib import Path
 import rerun as rr
 
 from ..errors import InputError
+from ..shards import temp_name
 
 LOCALHOST = "127.0.0.1"
 START_TIMEOUT_S = 20.0
@@ -39,9 +40,11 @@ class Recording:
     server: subprocess.Popen | None = None   # the --serve server, kept alive until close()
     notes: list[str] = field(default_factory=list)
     guard: ServerGuard | None = None
+    save: tuple[Path, Path] | None = None    # (temporary, final) name of the --save file
 
     def close(self, wait: bool = False) -> None:
-        """Flush everything; with a --serve server, wait (for Ctrl+C) when asked, then stop it."""
+        """Flush everything; with a --serve server, wait (for Ctrl+C) when asked, then stop it.
+        The --save file gets its final name only here, complete."""
         try:
             self.rec.flush()
             if self.server is not None and wait:
@@ -50,6 +53,19 @@ class Recording:
                 except KeyboardInterrupt:
                     pass
             self.rec.disconnect()
+            if self.save is not None:
+                os.replace(*self.save)
+                self.save = None
+        finally:
+            self.abort()
+
+    def abort(self) -> None:
+        """After a failure: no partial recording under the --save name; the server stopped."""
+        try:
+            if self.save is not None:
+                self.rec.disconnect()
+                self.save[0].unlink(missing_ok=True)
+                self.save = None
         finally:
             if self.guard is not None:
                 self.guard.stop()
@@ -106,8 +122,10 @@ def open_recording(app_id: str, save: str | Path | None = None, spawn: bool = Fa
     rec = rr.RecordingStream(app_id)
     sinks, out = [], Recording(rec)
     if save:
-        Path(save).parent.mkdir(parents=True, exist_ok=True)
-        sinks.append(rr.FileSink(str(save)))
+        final = Path(save)
+        final.parent.mkdir(parents=True, exist_ok=True)
+        out.save = (temp_name(final), final)   # renamed by close(): never a partial OUT.rrd
+        sinks.append(rr.FileSink(str(out.save[0])))
         out.notes.append(f"saved {save}")
     if spawn or serve:
         args = ["--serve-grpc"] if serve else []
