@@ -19,7 +19,7 @@ FLOW_ZERO = 32768            # the 16-bit level of zero flow; levels cover [-512
 Q_MAX = 65535                # uint16; q = 0 marks an invalid pixel
 
 # PNG row filters. libpng's default tries all five per row; one fixed filter halves the encoding
-# time at about the same size (256x256 suite frames, docs/format.md): SUB for images, depth and
+# time at about the same size (256x256 suite frames, docs/design/encodings.md): SUB for images, depth and
 # masks, UP for normals (smooth along columns as much as rows). Any PNG reader decodes any filter.
 # OpenCV before 4.10 has no filter option and keeps its default.
 FILTER_SUB = getattr(cv2, "IMWRITE_PNG_FILTER_SUB", None)

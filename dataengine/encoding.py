@@ -1,5 +1,5 @@
 """How a sample's arrays are encoded: the recipe's `encoding:` section and what `encode_clip` takes
-(one class for both; docs/format.md says how the defaults were chosen)."""
+(one class for both; docs/design/encodings.md says how the defaults were chosen)."""
 
 from __future__ import annotations
 
