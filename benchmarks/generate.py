@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -31,17 +30,16 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from dataengine.build import build, episode_counts
+from dataengine.memory import retain_freed_memory
+from dataengine.plan import plan_units
+from dataengine.recipe import parse_recipe
+from dataengine.seeds import derive_seed
+from dataengine.sources.pybullet import PyBulletSource, cameras, sim
+from dataengine.sources.pybullet.controller import restore
+from dataengine.sources.pybullet.tasks import DEFAULT_TASKS, TASKS
 
-from dataengine.build import build, episode_counts  # noqa: E402
-from dataengine.memory import retain_freed_memory  # noqa: E402
-from dataengine.plan import plan_units  # noqa: E402
-from dataengine.recipe import parse_recipe  # noqa: E402
-from dataengine.seeds import derive_seed  # noqa: E402
-from dataengine.sources.pybullet import PyBulletSource, cameras, sim  # noqa: E402
-from dataengine.sources.pybullet.controller import restore  # noqa: E402
-from dataengine.sources.pybullet.tasks import DEFAULT_TASKS, TASKS  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 SUITE = ROOT / "recipes" / "pybullet_suite.yaml"
 SEED0 = 10_000

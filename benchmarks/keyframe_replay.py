@@ -33,14 +33,13 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from dataengine.envs.pybullet_env import PyBulletTaskEnv
+from dataengine.seeds import derive_seed
+from dataengine.sources.pybullet import PyBulletSource, sim
+from dataengine.sources.pybullet.keyframes import discover
+from dataengine.sources.pybullet.tasks import TASKS
 
-from dataengine.envs.pybullet_env import PyBulletTaskEnv  # noqa: E402
-from dataengine.seeds import derive_seed  # noqa: E402
-from dataengine.sources.pybullet import PyBulletSource, sim  # noqa: E402
-from dataengine.sources.pybullet.keyframes import discover  # noqa: E402
-from dataengine.sources.pybullet.tasks import TASKS  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 SEED0 = 10_000
 TARGET = 0.95

@@ -29,7 +29,6 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from world_model.reconstruct.metrics import made  # noqa: E402
 from world_model.reconstruct.bini import REFERENCE_SOLVER, bini  # noqa: E402
 from world_model.reconstruct.diligent import OBJECTS, load_object  # noqa: E402

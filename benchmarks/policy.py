@@ -44,15 +44,12 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from dataengine.build import build  # noqa: E402
-from dataengine.recipe import parse_recipe  # noqa: E402
-from dataengine.shards import atomic_write_bytes  # noqa: E402
-from dataengine.sources.pybullet.tasks import TASKS  # noqa: E402
-from world_model.policy.evaluate import REPLAY as REPLAY_ROW  # noqa: E402
-from world_model.policy.table4 import PAPER_TABLE4, PAPER_TASKS, format_table  # noqa: E402
+from dataengine.build import build
+from dataengine.recipe import parse_recipe
+from dataengine.shards import atomic_write_bytes
+from dataengine.sources.pybullet.tasks import TASKS
+from world_model.policy.evaluate import REPLAY as REPLAY_ROW
+from world_model.policy.table4 import PAPER_TABLE4, PAPER_TASKS, format_table
 
 # run folder name -> extra `policy train` arguments; pointnet_id_global is the paper's own ID as written
 # (the pooled-feature head, no change feature, the gripper bit from the points alone), trained and
@@ -215,9 +212,8 @@ def evaluate_policies(args, work: Path) -> list[str]:
 
 
 def child_env() -> dict:
-    """One thread per process; this checkout importable (as the benchmark itself is)."""
-    path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
-    return {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": path}
+    """One thread per process (the packages come from the install, as the benchmark's own do)."""
+    return {**os.environ, "OMP_NUM_THREADS": "1"}
 
 
 def run_logged(command: list[str], log: Path) -> int:

@@ -29,7 +29,6 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from dataengine.geometry import depth_to_normals  # noqa: E402
 from world_model.reconstruct import metrics as M  # noqa: E402
 from world_model.reconstruct.pointcloud import frame_points  # noqa: E402

@@ -31,14 +31,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from dataengine.geometry import depth_to_normals  # noqa: E402
 from world_model.reconstruct import metrics as M  # noqa: E402
 from world_model.reconstruct.flow import backward_flows  # noqa: E402

@@ -25,10 +25,9 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from world_model.eval.table2 import Baselines, evaluate_table2
 
-from world_model.eval.table2 import Baselines, evaluate_table2  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 SAMPLED = ("model", "rgb_only_estimators", "pointe_4d")
 

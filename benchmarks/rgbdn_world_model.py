@@ -1,10 +1,11 @@
 """The RGB-DN world model on this machine: step time and memory per preset, sampling time per
 clip, and the `tiny` preset trained for a fixed wall-clock budget against copying the first frame
 (the strongest simple baseline) on the pixels that move, on training clips and held-out clips, in
-the same run.
+the same run. (Not named world_model.py: a script's folder comes first on sys.path, and that name
+would shadow the `world_model` package for every benchmark here.)
 
-    python benchmarks/world_model.py [--data data/quickstart] [--minutes 10] [--max-steps N] [--clips 8]
-                                     [--guidance 1 1] [--sample-steps 25] [--json out.json]
+    python benchmarks/rgbdn_world_model.py [--data data/quickstart] [--minutes 10] [--max-steps N]
+                                           [--clips 8] [--guidance 1 1] [--sample-steps 25] [--json out.json]
 
 Training stops at --minutes of wall-clock or --max-steps optimizer steps, whichever comes first
 (on a shared machine a step budget keeps runs comparable; both are printed). --guidance gives the
@@ -27,14 +28,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from world_model.diffusion import evaluate as E
+from world_model.diffusion.generate import load_run
+from world_model.diffusion.model import RGBDNTransformer, get_preset
+from world_model.diffusion.sample import Guidance
+from world_model.diffusion.train import TRAIN_PRESETS, train
 
-from world_model.diffusion import evaluate as E  # noqa: E402
-from world_model.diffusion.generate import load_run  # noqa: E402
-from world_model.diffusion.model import RGBDNTransformer, get_preset  # noqa: E402
-from world_model.diffusion.sample import Guidance  # noqa: E402
-from world_model.diffusion.train import TRAIN_PRESETS, train  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def step_timing(preset: str, steps: int = 3, device: str = "cpu") -> dict:
