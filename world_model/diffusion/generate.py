@@ -40,21 +40,27 @@ FOV_DEG = 60.0   # a single image carries no intrinsics: K is assumed (and said 
 
 
 def load_run(run: Path, weights: str = "ema"):
-    """(model in eval mode, schedule, codec, text encoder, train config dict, checkpoint folder)."""
-    from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint
+    """(model in eval mode, schedule, codec, text encoder, train config dict, checkpoint folder).
+    The run folder is untrusted: its config is checked (run_config.py) and its weights' header
+    compared with the model the config describes before anything is built or loaded."""
+    from dataengine.models.checkpoint import latest_checkpoint
+
+    from .run_config import checked_weights
 
     ckpt = latest_checkpoint(run)
     if ckpt is None:
         raise InputError(f"{run}: no checkpoint (train first: world-model train DATA --out {run} ...)")
-    tensors, config, _ = load_checkpoint(ckpt, (weights,))
-    mcfg = ModelConfig(**config["model"])
+    rc, mcfg, state, train_cfg = checked_weights(ckpt, weights)
+    codec = make_codec(rc.codec.model_dump())
+    if codec.channels != mcfg.latent_channels:
+        raise InputError(f"{ckpt / 'config.json'}: model.latent_channels {mcfg.latent_channels}, the codec "
+                         f"{rc.codec.name} gives {codec.channels}")
+    text = T5Text(rc.text.folder, mcfg.max_text_tokens) if rc.text.folder else MiniLMText(mcfg.max_text_tokens)
+    if text.dim != mcfg.text_dim:
+        raise InputError(f"{ckpt / 'config.json'}: model.text_dim {mcfg.text_dim}, the text encoder gives {text.dim}")
     model = RGBDNTransformer(mcfg)
-    model.load_state_dict(tensors[weights])
-    train_cfg = config["train"]
-    text_desc = config.get("text", {"name": "all-MiniLM-L6-v2"})
-    text = T5Text(text_desc["folder"], mcfg.max_text_tokens) if text_desc["name"] == "t5" \
-        else MiniLMText(mcfg.max_text_tokens)
-    return model.eval(), Schedule(train_cfg["objective"]), make_codec(config["codec"]), text, train_cfg, ckpt
+    model.load_state_dict(state)
+    return model.eval(), Schedule(rc.train.objective), codec, text, train_cfg, ckpt
 
 
 def run_modalities(train_cfg: dict) -> tuple[str, ...]:
