@@ -157,6 +157,17 @@ def test_every_import_by_name_is_declared():
     assert callers == set(NAME_TABLES) | NAMES_FROM_ENTRY_POINTS, callers
 
 
+def test_benchmarks_import_the_installed_packages():
+    # A script's own folder is first on sys.path: a benchmark named like a package would shadow it
+    # for every benchmark (why they once edited sys.path); none edits sys.path or PYTHONPATH.
+    scripts = sorted((ROOT / "benchmarks").glob("*.py"))
+    assert not {p.stem for p in scripts} & set(PACKAGES)
+    edits = [p.name for p in scripts for n in ast.walk(ast.parse(p.read_text()))
+             if isinstance(n, ast.Attribute) and n.attr == "path" and getattr(n.value, "id", None) == "sys"
+             or isinstance(n, ast.Constant) and n.value == "PYTHONPATH"]
+    assert not edits, edits
+
+
 def test_cycle_finder_finds_a_hand_made_cycle():
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert find_cycle({"a": {"b"}, "b": set()}) is None
