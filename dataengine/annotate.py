@@ -219,7 +219,9 @@ def add_arguments(p) -> None:
     p.add_argument("--depth-folder", metavar="NAME", help="frame folders: subfolder with per-frame depth")
     p.add_argument("--depth-kind", choices=["metric", "relative", "disparity"],
                    help="what --depth-folder holds (default metric)")
-    p.add_argument("--depth-scale", type=float, help="metric depth: metres per stored unit (default 0.001)")
+    p.add_argument("--depth-scale", type=float, help="metric depth: metres per stored unit, for every "
+                   "file type (default 0.001: millimetres, float .npy/TIFF files too; 1 for files in "
+                   "metres, as `world-model generate --depth` reads float .npy)")
     p.add_argument("--depth-invert", action="store_true", default=None,
                    help="relative depth stored as 1 - relative (near bright)")
     p.add_argument("--normals-folder", metavar="NAME", help="frame folders: subfolder with per-frame normals")

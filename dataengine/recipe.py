@@ -177,14 +177,49 @@ def _check_values(data: Any, path: str) -> None:
             stack += [(v, loc + (i,)) for i, v in reversed(list(enumerate(value)))]
 
 
+# The limits one by one allow 10,000 frames of 4096x4096: together they must hold too. An episode's
+# decoded arrays (all cameras) may take what the loader's default per-sample budget allows
+# (format.MAX_SAMPLE_DECODED_BYTES), so every sample a build writes is also one the loader reads.
+MAX_EPISODE_BYTES = 4 << 30
+RGBDN_BYTES_PER_PIXEL = 3 + 5 + 12      # uint8 RGB, float32 depth + validity, float32 normals
+FLOW_BYTES_PER_PIXEL = 8 + 8 + 1        # forward and backward float32 flow, validity
+
+
 def _check_limits(recipe: Recipe, path: str) -> None:
     """Size and length bounds on every source's validated params (docs in dataengine/limits.py),
-    so a build never starts planning or decoding toward a 100,000-pixel frame."""
+    so a build never starts planning or decoding toward a 100,000-pixel frame, and then their
+    product: the decoded bytes of one episode."""
     lines = [f"{path}: sources[{i}].params.{key}: expected {expected}"
              for i, src in enumerate(recipe.sources)
              for key, expected in source_param_problems(src.params)]
+    if not lines:
+        flow = any(a.type == "flow" for a in recipe.annotators)
+        lines = [f"{path}: sources[{i}].params: {problem}" for i, src in enumerate(recipe.sources)
+                 for problem in [_episode_budget_problem(src.params, flow)] if problem]
     if lines:
         raise RecipeError("\n".join(lines))
+
+
+def _episode_budget_problem(params: dict[str, Any], flow: bool) -> str | None:
+    """The episode's decoded size when the params fix it (frame count and image size), over
+    MAX_EPISODE_BYTES; None when within it or not known before the input is read (videos
+    without num_frames/max_frames or resize/crop: bounded while decoding instead)."""
+    frames = next((params[k] for k in ("frames", "num_frames", "max_frames")
+                   if isinstance(params.get(k), int)), None)
+    size = next((params[k] for k in ("crop", "resize") if isinstance(params.get(k), (list, tuple))), None)
+    if size is None and isinstance(params.get("height"), int) and isinstance(params.get("width"), int):
+        size = (params["height"], params["width"])
+    if frames is None or size is None:
+        return None
+    cameras = len(params["cameras"]) if isinstance(params.get("cameras"), list) and params["cameras"] else 1
+    per_pixel = RGBDN_BYTES_PER_PIXEL + (FLOW_BYTES_PER_PIXEL if flow else 0)
+    need = frames * size[0] * size[1] * cameras * per_pixel
+    if need <= MAX_EPISODE_BYTES:
+        return None
+    return (f"{frames} frames of {size[0]}x{size[1]} x {cameras} camera(s) x {per_pixel} bytes a pixel "
+            f"(RGB, depth, normals{', flow' if flow else ''}) is {need / 2**30:.1f} GiB per episode, "
+            f"more than the {MAX_EPISODE_BYTES >> 30} GiB an episode may take; expected fewer frames, "
+            f"smaller images or fewer cameras")
 
 
 def parse_recipe(data: Any, path: str = "<recipe>") -> Recipe:

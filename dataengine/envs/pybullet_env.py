@@ -17,7 +17,9 @@ predicates, step by step (ManiSkill / Meta-World / RLBench-wrapper conventions).
   pose `ee_pose` (world <- panda_grasptarget, as the shards store it) and a world-frame point cloud
   of `points` points sampled from all cameras' depth (background beyond `max_range` dropped);
 - `info["success"]`: the task's predicate after every step; reward 1.0 on success (sparse), the
-  episode terminates on success and truncates after `max_steps`.
+  episode terminates on success and truncates after `max_steps`;
+- actions outside `action_space` are clipped to it (`info["action_clipped"]` says so); NaN, inf or
+  a wrong shape is an ActionError (a ValueError).
 """
 
 from __future__ import annotations
@@ -90,9 +92,7 @@ class PyBulletTaskEnv(gym.Env):
     def step(self, action):
         if self.world is None:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(action, np.float64)
-        if a.shape != (7,) or not np.isfinite(a).all():
-            raise ValueError(f"action must be 7 finite numbers [x, y, z, rx, ry, rz, gripper], got {a.shape}")
+        a, clipped = checked_action(action, self.action_space)
         run, robot = self.world.run, self.world.robot
         if self.control == "keyframe":
             run.execute(a)
@@ -106,7 +106,8 @@ class PyBulletTaskEnv(gym.Env):
         self._steps += 1
         success = bool(self.world.task.success())
         truncated = self._steps >= self.max_steps and not success
-        return self._observe(), float(success), success, truncated, {"success": success}
+        return self._observe(), float(success), success, truncated, {"success": success,
+                                                                     "action_clipped": clipped}
 
     def render(self):
         if self.render_mode == "rgb_array" and self.world is not None:
@@ -138,6 +139,30 @@ class PyBulletTaskEnv(gym.Env):
             return np.zeros((self.n_points, 3), np.float32)
         idx = self.np_random.choice(len(pts), self.n_points, replace=len(pts) < self.n_points)
         return pts[idx].astype(np.float32)
+
+
+class ActionError(ValueError):
+    """An action that is not 7 finite numbers (a ValueError, as Gymnasium environments raise)."""
+
+
+def checked_action(action, space: spaces.Box) -> tuple[np.ndarray, bool]:
+    """(the action clipped to the declared space, whether clipping changed it). NaN, inf, a wrong
+    shape or non-numbers are refused (ActionError): there is no nearest valid action to them. A
+    finite action outside the space is clipped per component, as gymnasium.wrappers.ClipAction
+    does, so a target 1e6 m away is the workspace's edge (a move of a few seconds), never a
+    trajectory sized by its distance."""
+    try:
+        a = np.asarray(action, np.float64)
+    except (TypeError, ValueError):
+        raise ActionError(f"action must be 7 finite numbers [x, y, z, rx, ry, rz, gripper], "
+                          f"got {type(action).__name__}") from None
+    if a.shape != (7,) or not np.isfinite(a).all():
+        what = (f"shape {list(a.shape)}" if a.shape != (7,)
+                else f"non-finite values at indices {np.flatnonzero(~np.isfinite(a)).tolist()}")
+        raise ActionError(f"action must be 7 finite numbers [x, y, z, rx, ry, rz, gripper], got {what}")
+    low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+    inside = np.clip(a, low, high)
+    return inside, bool((inside != a).any())
 
 
 def _pose_matrix(pos, quat) -> np.ndarray:
