@@ -208,12 +208,15 @@ def _mean(values: list[float]) -> float:
     return float(np.mean(vals)) if vals else float("nan")
 
 
+# Table 2's Markdown header; the separator row is made from the same list, so they cannot disagree
+COLUMNS = ("domain", "method", "n", "FVD ↓", "SSIM ↑", "PSNR ↑", "AbsRel ↓", "δ1 ↑", "δ2 ↑", "normal mean ↓",
+           "normal median ↓", "% < 11.25° ↑", "Chamfer L1 (m) ↓")
+
+
 def markdown(summary: dict) -> str:
     """The paper's layout: one row per method, RGB | depth | normals | point clouds columns ("-": the
     column does not apply, e.g. 4D Point-E's RGB, or FVD without I3D weights)."""
-    head = ("| domain | method | n | FVD ↓ | SSIM ↑ | PSNR ↑ | AbsRel ↓ | δ1 ↑ | δ2 ↑ | normal mean ↓ "
-            "| normal median ↓ | % < 11.25° ↑ | Chamfer L1 (m) ↓ |")
-    lines = [head, "|" + "---|" * 14]
+    lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
     for domain, methods in summary.items():
         for method, s in methods.items():
             def f(m, d=3):

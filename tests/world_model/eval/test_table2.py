@@ -67,6 +67,23 @@ def test_the_oracle_is_the_ceiling_and_the_table_has_every_method():
     assert table.index("RGB-DN model") < table.index("| all | oracle (true D+N) |")      # the paper's order
 
 
+def markdown_cells(table: str) -> list[list[str]]:
+    """Every line of a Markdown table as its cells (the outer pipes dropped)."""
+    return [[c.strip() for c in line.strip().removeprefix("|").removesuffix("|").split("|")]
+            for line in table.splitlines()]
+
+
+def test_every_printed_row_has_the_header_cell_count():
+    t = _truth()
+    s = score_clip(oracle(t), t, seed=0)
+    rows = [{"key": "k", "domain": d, "method": m, "seed": 0, **s}
+            for d in ("synthetic", "real") for m in ("oracle", "model", "copy_first_frame")]
+    head, sep, *body = markdown_cells(markdown(summarise(rows)))
+    assert len(head) == 13 and head[0] == "domain" and head[-1] == "Chamfer L1 (m) ↓"
+    assert sep == ["---"] * len(head)
+    assert len(body) == 9 and all(len(r) == len(head) for r in body), [len(r) for r in body]
+
+
 def test_disparity_is_aligned_in_inverse_depth():
     t = _truth()
     disp = 3.0 / t["depth"] - 0.5                       # an affine map of inverse depth
