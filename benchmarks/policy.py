@@ -18,7 +18,7 @@ paper's Table 4 and writes `{"policies": {name: {"tasks": {task: {"success_rate"
 ..}}}}, "targets": ..., "paper": ..., "config": ...}`, `targets` saying per task whether each 4D ID
 row reached 90 % of the replay.
 
-Sizing, measured on the 2-core machine (docs/policy.md): building ~1 s per demo with 2 workers;
+Sizing on a 2-core machine (docs/results/policy.md): building ~1 s per demo with 2 workers;
 training the tiny preset ~10 steps/s (pointnet_id) to 30-60 steps/s (the others), `--jobs 2`
 processes at once (one core each); evaluating ~10 episodes per minute per process (the expert, the replay
 and four policies each). The defaults (nine tasks, 50 scenes x 2 executions = 900 demos, 4 x 8000
@@ -93,20 +93,20 @@ def main(argv=None) -> int:
     ap.add_argument("--preset", default="tiny", help="tiny (256 points) | cpu (1024) | paper (8192)")
     ap.add_argument("--noise", type=float, default=0.02,
                     help="relative training noise (the paper's 20 %% is meant for predicted keyframes; with oracle "
-                         "ones it costs the point model a factor 2 in position error: docs/policy.md)")
+                         "ones it costs the point model a factor 2 in position error: docs/design/vote_head.md)")
     ap.add_argument("--expert-noise", type=float, default=0.005,
                     help="metres: the demos' DART noise injection (PyBullet param expert_noise_m; 0 = the noiseless "
                          "expert). With 0, the point model's own few-mm errors compound off the demos' states: "
-                         "close box 30 %% -> 100 %% with 5 mm (docs/policy.md)")
+                         "close box 30 %% -> 100 %% with 5 mm (docs/design/policy_training_pairs.md)")
     ap.add_argument("--executions", type=int, default=2,
                     help="executions of each demo scene (its own expert noise each); > 1 trains the inverse dynamics "
-                         "models with --cross-executions too (docs/policy.md); 1: one execution per scene")
+                         "models with --cross-executions too (docs/policy.md, 'Training pairs'); 1: one execution per scene")
     ap.add_argument("--lead-frames", type=int, default=2,
                     help="`policy train --lead-frames`: also train on the states 1..N frames short of each keyframe "
                          "(0: keyframe states only; docs/policy.md)")
     ap.add_argument("--models", nargs="+", default=DEFAULT_MODELS, choices=list(MODELS),
                     help="default: all but pointnet_id_per_task (one model per task: 9 x 3000 steps on twice the "
-                         "demos with --executions 2 is ~40 min more; measured with one execution: docs/policy.md)")
+                         "demos with --executions 2 is ~40 min more; docs/design/policy_training_pairs.md)")
     ap.add_argument("--ensemble", type=int, default=0,
                     help="also evaluate pointnet_id as an ensemble of this many training seeds (--seed, --seed + 1, "
                          "...; the row pointnet_id/ensemble-N; 0: none). With --executions 2 a pointnet_id training "

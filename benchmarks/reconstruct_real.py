@@ -45,7 +45,7 @@ from world_model.reconstruct.synthetic import corrupt, pybullet_clip  # noqa: E4
 from world_model.reconstruct.temporal import SOLVER_PAPER, reconstruct_clip  # noqa: E402
 
 VARIANTS = {"paper": SOLVER_PAPER, "fast": {},
-            # levers measured on the way to the default (docs/reconstruction.md):
+            # levers measured on the way to the default (docs/design/normal_integration_solver.md):
             "tol1e-3": dict(SOLVER_PAPER, tol=1e-3), "warm": dict(SOLVER_PAPER, init="previous"),
             "warm_tol1e-3": dict(SOLVER_PAPER, init="previous", tol=1e-3),
             "fast_warm": dict(init="previous"),

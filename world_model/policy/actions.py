@@ -7,8 +7,8 @@ Half-turn twins (`ActionCodec.half_turn_twins`): a parallel gripper pointing dow
 way turned half a turn about its approach axis (R and R @ diag(-1, -1, 1): the 6-D vector's sign
 flips). The experts pick one of the two by a cut (put knife: the hand yaw in [-90, 90) degrees,
 which keeps joint 7 in range), so a knife heading a degree either side of the cut asks for hand
-yaws 178 degrees apart, and a regression blurs them into a grasp across the handle (6 of 7
-put-knife failures over 30 seeds lay within 18 degrees of that cut: docs/policy.md). With twins on,
+yaws 178 degrees apart, and a regression blurs them into a grasp across the handle
+(docs/design/half_turn_twins.md). With twins on,
 a top-down target's rotation is regressed up to the twin (the loss is the smaller of the two
 twins', so the network may learn the smooth choice), and which twin the expert took is a separate
 logit (binary cross-entropy): where that choice is a cut, a wrong call is still a valid grasp; where
@@ -18,10 +18,8 @@ comes back. Decoding takes the logit's twin, then turns a top-down hand whose ya
 twin means another arm posture: the expert's own rotation is regressed as it is.
 
 Each task's yaw range (`yaw_ranges`, fit from the training actions per task): a cut is a rule the
-logit learns poorly, a band 18 degrees wide of put-knife grasps (hand yaw 72-90) came out on the
-wrong twin, and a knife grasped the other way round can only be laid down the other way round, away
-from the expert's future keyframes (7 of 9 put-knife failures of one training seed, each one
-stepped through: docs/policy.md). Where the task is known (`decode(out, task)`, the evaluation
+logit learns poorly, and a knife grasped the other way round can only be laid down the other way
+round, away from the expert's future keyframes (docs/design/half_turn_twins.md). Where the task is known (`decode(out, task)`, the evaluation
 and `LoadedPolicy.for_task`), a top-down hand is given the twin whose yaw lies nearer to that
 task's own range in the demonstrations: at a cut (put knife: [-90, 90)) that is the expert's rule
 itself, up to the regressed yaw's few degrees; a habit at a cut's edge (open jar's -90, with grasps

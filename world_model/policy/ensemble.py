@@ -2,8 +2,8 @@
 seeds) acting as one policy. Each action is the average of every member's outputs over its point
 draws (ActionCodec.average: the same decoding as one model's draws), so what one training run
 happened to get wrong on a borderline state (a gripper bit, a few millimetres) is outvoted by the
-others. Built with `world-model policy evaluate --ensemble RUN_A RUN_B ...`; docs/policy.md has the
-measured spread from one training seed to the next that it averages out.
+others. Built with `world-model policy evaluate --ensemble RUN_A RUN_B ...`; docs/results/policy.md
+has the spread from one training seed to the next that it averages out.
 """
 
 from __future__ import annotations

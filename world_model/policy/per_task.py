@@ -3,7 +3,7 @@
 folder trained on its task's episodes alone). It evaluates as one policy: for each task
 `for_task(task)` hands over that task's own model, and asking for a task it has no model of is an
 InputError naming the run folder. RLBench-style single-task training, beside the shared
-multi-task model that `policy train` makes by default (docs/policy.md compares the two).
+multi-task model that `policy train` makes by default (docs/design/policy_training_pairs.md compares the two).
 """
 
 from __future__ import annotations

@@ -15,18 +15,15 @@ Two additions to the paper's model, both switchable for ablations:
   2019's VoteNet), then refined by a second PointNet that sees the points near the vote in
   coordinates relative to it (Frustum PointNets' centre refinement), rather than regressed from the
   pooled feature (`head="global"`, the paper's). The target is where the gripper is in s_{i+1}: read
-  off the points there, the position error on held-out pairs fell from 45-69 mm (pooled) to 9 mm
-  (docs/policy.md).
+  off the points there (why, with the figures: docs/design/vote_head.md).
 - `anchor` (off by default; with the vote head): the hand's measured position in s_i
   (proprioception: the dataset's and environment's `ee_pose`) votes for the position beside the
   future points, with its own learned offset and weight. Meant for the grasp or release in place,
-  where the target is where the hand already is and the future points' votes land 21-112 mm off
-  (every put-knife failure); measured, it does not clear them (docs/policy.md: in closed loop the
-  present no longer differs from the future by the fingers alone).
+  where the target is where the hand already is (kept opt-in, without a gain:
+  docs/design/vote_head.md).
 - `proprio`: the robot's gripper state in s_i (its proprioception) joins the features, and with
   `change` so does the share of each cloud that changed (the experts open and close in place: a
-  toggle is a keyframe where only the fingers move). Read from the finger opening in s_{i+1} alone,
-  the gripper bit was the one most often wrong in closed loop (at the grasp keyframe).
+  toggle is a keyframe where only the fingers move; why: docs/design/vote_head.md).
 """
 
 from __future__ import annotations

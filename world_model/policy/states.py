@@ -95,7 +95,7 @@ class State:
 def cache_changes(pairs: list[tuple[State, State]], progress: bool = False) -> None:
     """Compute every change_feature the pairs will ask for (each state against its partner, both
     ways), one KD-tree at a time, and drop each tree once its partners are done: training then holds
-    the features but not the trees (about 40 % of a pointnet_id training's memory, docs/policy.md).
+    the features but not the trees (most of a pointnet_id training's memory; its peak: docs/results/policy.md).
     The features are the ones computed lazily otherwise, so training is byte for byte the same; a
     state met later (acting) builds its tree again when asked."""
     partners: dict[int, tuple[State, list[State]]] = {}

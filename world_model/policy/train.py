@@ -43,7 +43,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "bit from the images or points alone (the paper's models as written)")
     p.add_argument("--anchor", action="store_true", default=None,
                    help="pointnet_id: the hand's current position (the samples' ee_pose) votes beside the future "
-                        "points (pointnet.py; measured on put knife without a gain: docs/policy.md)")
+                        "points (pointnet.py; opt-in: docs/design/vote_head.md)")
     p.add_argument("--no-half-turn-twins", dest="half_turn_twins", action="store_false",
                    help="fit a top-down hand's rotation exactly as the expert turned it, not up to the "
                         "parallel gripper's half turn (actions.py; for ablations)")

@@ -36,7 +36,7 @@ def pairs_of(demos: list[Demo], with_future: bool = True, lead_frames: int | Non
     having arrived near a keyframe, not on it (at a grasp: the fingers must close although the arm
     still moved). The pair (L, keyframe i, action i-1), "finish the segment", is left out on purpose:
     beside it, the grasp pair's future differs from its own only by the fingers' closing (a pixel at
-    64x64), and with it the 4D ID stopped closing the gripper on water plants (0 of 10; docs/policy.md).
+    64x64), and with it the 4D ID stopped closing the gripper (docs/design/policy_training_pairs.md).
     A behaviour-cloning model has no future state to read, so it gets the keyframe pairs only."""
     pairs = [Pair(d.states[i], d.states[i + 1], d.instruction, d.actions[i])
              for d in demos for i in range(len(d.actions))]
@@ -54,7 +54,7 @@ def cross_pairs(demos: list[Demo]) -> list[Pair]:
     same number of keyframes and the same gripper sequence). In closed loop the present comes from
     the policy's own execution and the future keyframe from the expert's: the held object sits a
     centimetre or two apart in the two, so a grasp or release no longer looks like the fingers alone
-    changing (put knife's failures: docs/policy.md). Within one execution that never happens."""
+    changing (docs/design/policy_training_pairs.md). Within one execution that never happens."""
     groups: dict[tuple, list[Demo]] = {}
     for d in demos:
         if d.attempt_seed is not None:

@@ -86,8 +86,7 @@ def refine_frame(normal, mask, K, given, lam, target, weights: TemporalWeights, 
 # The solver settings before issue 18's speed work (BiNI's stopping rule, inner CG to 1e-4):
 # reconstruct_clip(..., **SOLVER_PAPER) is the baseline of benchmarks/reconstruct_real.py. The default
 # since stops IRLS at a relative energy change of 1e-3 with inner CG to 1e-3: about half the IRLS and
-# 40 % of the CG iterations, 2.4x faster on TesserAct's clips; on clips with truth AbsRel equal at
-# 320x240 and 2.5 % higher on the 128x128 ablation clips (docs/reconstruction.md). solve_bini itself
+# 40 % of the CG iterations at a small accuracy cost (docs/results/reconstruct_real.md). solve_bini itself
 # keeps 1e-4: on DiLiGenT, without data terms, inexact solves pick worse local minima. init="previous"
 # (warm start) saves more iterations but costs accuracy (the previous frame's errors and
 # discontinuities carry over), so it is not the default.
@@ -97,7 +96,7 @@ DEFAULT_SOLVER = dict(tol=1e-3, cg_rtol=1e-3)
 
 def one_blas_thread():
     """PCG's dot products and the multigrid's dense bottom solve are small: with BLAS threads on a busy
-    2-core machine they ran 10-20x slower (docs/reconstruction.md), so the solve uses one."""
+    2-core machine they ran many times slower, so the solve uses one."""
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:          # a transitive dependency (scikit-learn); without it, no limit

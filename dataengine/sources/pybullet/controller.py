@@ -33,7 +33,7 @@ def _half_turn_way(q0, q1):
     else None (the shortest way). Near pi the shortest way's axis flips with a degree's change of
     target, and so does the arm's IK posture: water plants' first move (top-down to side grasp,
     179.99 degrees) put the arm on either of two postures, joint 5 about 335 degrees apart, for
-    targets a degree from the expert's (docs/policy.md)."""
+    targets a degree from the expert's."""
     r0, r1 = Rotation.from_quat(q0), Rotation.from_quat(q1)
     v = (r1 * r0.inv()).as_rotvec()                        # world frame, angle <= pi
     angle = float(np.linalg.norm(v))
