@@ -25,8 +25,8 @@ Q_MAX = 65535                # uint16; q = 0 marks an invalid pixel
 FILTER_SUB = getattr(cv2, "IMWRITE_PNG_FILTER_SUB", None)
 FILTER_UP = getattr(cv2, "IMWRITE_PNG_FILTER_UP", None)
 # zlib strategies. Run-length matching (Z_RLE) suits filtered normals and instance ids, whose
-# residuals repeat: smaller and faster than the default LZ77 search there (normals 35.7 -> 34.0 kB,
-# 1.44 -> 1.20 ms; ids 2.2 -> 1.6 kB per 256x256 suite frame), but larger for RGB and depth.
+# residuals repeat: smaller and faster than the default LZ77 search there, but larger for RGB and
+# depth (docs/design/encodings.md).
 STRATEGY_DEFAULT = cv2.IMWRITE_PNG_STRATEGY_DEFAULT
 STRATEGY_RLE = cv2.IMWRITE_PNG_STRATEGY_RLE
 
