@@ -165,3 +165,5 @@ def test_no_link_leaves_the_repository(doc):
         if ROOT.resolve() not in (target, *target.parents):
             outside.append(link)
     assert not outside, f"{doc.relative_to(ROOT)} links outside the repository: {outside}"
+    # Nor names a folder beside the clone (the shared notes of one machine) in plain text.
+    assert "../shared" not in doc.read_text(), f"{doc.relative_to(ROOT)} names ../shared, outside the repository"
