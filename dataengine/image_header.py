@@ -66,8 +66,13 @@ def check_image_bytes(data: bytes, where: str, max_side: int = MAX_IMAGE_SIDE) -
 
 def decode_image_bytes(data: bytes, flags: int, where: str) -> np.ndarray | None:
     """cv2.imdecode after the header check (None where OpenCV cannot decode, as imdecode)."""
+    if not data:
+        raise InputError(f"{where}: empty file (0 bytes), expected an image")
     check_image_bytes(data, where)
-    return cv2.imdecode(np.frombuffer(data, np.uint8), flags)
+    try:
+        return cv2.imdecode(np.frombuffer(data, np.uint8), flags)
+    except cv2.error as exc:     # OpenCV's own text is no error message
+        raise InputError(f"{where}: not a readable image ({str(exc).strip().splitlines()[-1][:120]})") from None
 
 
 def read_image(path: Path, flags: int, where: str) -> np.ndarray | None:

@@ -62,7 +62,9 @@ def read_array(f: Path, where: str, channels: int) -> np.ndarray:
         try:
             with open(f, "rb") as fh:
                 shape, _ = npy_header(fh.read(1 << 16))   # the shape, before the array is allocated
-            if len(shape) not in (2, 3) or max(shape[:2]) > MAX_IMAGE_SIDE:
+            # the whole shape: a third axis of 10^10 would pass a check of the first two
+            if len(shape) != (2 if channels == 1 else 3) or shape[2:] not in ((), (3,)) \
+                    or min(shape) < 1 or max(shape[:2]) > MAX_IMAGE_SIDE:
                 raise InputError(f"{where}: {label} array is {list(shape)}, expected {shape_text} with "
                                  f"sides of at most {MAX_IMAGE_SIDE}")
             arr = np.load(f, allow_pickle=False)
@@ -91,9 +93,16 @@ def unit_range(arr: np.ndarray) -> np.ndarray:
 
 def depth_values(arr: np.ndarray, kind: str, scale_m: float, invert: bool, to_metric, where: str
                  ) -> np.ndarray:
-    """One frame's stored values -> float32 depth of the kind stored (metric when `to_metric`)."""
+    """One frame's stored values -> float32 depth of the kind stored (metric when `to_metric`).
+    NaN, inf and (metric) negative values are an InputError naming the file and frame: a given
+    depth marks "no measurement" with 0, never with a value the stored data would have to hide."""
+    _check_depth_values(arr, kind, where)
     if kind == "metric":
-        return arr.astype(np.float32) * scale_m
+        metres = arr.astype(np.float32) * np.float32(scale_m)
+        if not np.isfinite(metres).all():
+            raise InputError(f"{where}: depth x depth_scale {scale_m:g} overflows float32 (up to "
+                             f"{float(arr.max()):.4g} stored); expected metres")
+        return metres
     v = unit_range(arr)
     if kind == "relative":
         finite = v[np.isfinite(v)]
@@ -109,6 +118,18 @@ def depth_values(arr: np.ndarray, kind: str, scale_m: float, invert: bool, to_me
     if kind == "disparity":
         m = np.where(m > 0, 1.0 / np.where(m > 0, m, 1.0), 0.0)
     return np.where(np.isfinite(m) & (m > 0), m, 0.0).astype(np.float32)
+
+
+def _check_depth_values(arr: np.ndarray, kind: str, where: str) -> None:
+    if np.issubdtype(arr.dtype, np.unsignedinteger):
+        return                                          # PNG depth: finite and >= 0 by construction
+    bad = ~np.isfinite(arr) | ((arr < 0) if kind == "metric" else False)
+    if bad.any():
+        r, c = (int(i[0]) for i in np.nonzero(bad))
+        what = "NaN, inf or negative" if kind == "metric" else "NaN or inf"
+        zero = "0 marks no measurement" if kind == "metric" else "every pixel needs a finite value"
+        raise InputError(f"{where}: {int(bad.sum())} of {bad.size} depth values are {what} (first at "
+                         f"row {r}, column {c}: {float(arr[r, c])}); expected finite values ({zero})")
 
 
 def normal_vectors(arr: np.ndarray, convention: str, where: str) -> np.ndarray:

@@ -15,8 +15,12 @@ import torch
 
 from world_model.reconstruct import metrics as R
 
+from world_model.text_input import check_text
+
 from . import batches
 from . import modalities as M
+from .clip_checks import check_finite
+from .output_checks import check_sampled
 from .sample import Guidance, sample
 from .text import prompt
 
@@ -29,11 +33,16 @@ def predict(model, schedule, codec, text_encoder, item: dict, seed: int = 0, ste
     """The model's RGB, relative depth and normals [T, H, W(, C)] for a loader item's clip.
     `modalities`: what the run learnt (its train config's); an RGB-only run's depth and normals
     are not returned and its conditioning holds RGB only."""
+    check_finite(item)
+    key = item.get("key")
+    words = [check_text(str(item[f]), f"clip {key!r}: {f}") for f in ("instruction", "embodiment")]
     b = batches.make_batch(batches.collate([item], modalities), codec)
-    text = text_encoder([prompt(item["instruction"], item["embodiment"])])
+    text = text_encoder([prompt(*words)])
     z = sample(model, schedule, b.cond[:, :1], item["rgb"].shape[0], text, seed=seed, steps=steps,
                guidance=guidance)
-    arrays = _arrays(batches.decode(codec, z))
+    video = batches.decode(codec, z)
+    check_sampled(video[:, :, :3], item["rgb"][:1], f"clip {key!r}, seed {seed}")
+    arrays = _arrays(video)
     return {m: arrays[m] for m in batches.check_modalities(modalities)}
 
 

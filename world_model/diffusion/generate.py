@@ -1,15 +1,19 @@
 """`world-model generate`: an RGB-DN video from a first frame and an instruction, with a trained run.
 
     world-model generate --image first.png --instruction "open the drawer" --run RUN --out DIR
-                         [--depth D.npy] [--normal N.npy] [--embodiment franka_panda] [--seed S]
+                         [--depth D.npy|D.png [--depth-scale M]] [--normal N.npy]
+                         [--embodiment franka_panda] [--seed S]
                          [--frames F] [--steps N] [--no-guidance] [--reconstruct [--near M --far M]]
                          [--layout dataset|tesseract]
 
 DIR is a dataset folder (one sample: rgb, relative depth with 0 = near, normals in the OpenCV
 camera frame; `open_dataset`, `dataengine inspect` and `world-model reconstruct` take it as it is)
-plus DIR/preview.mp4, RGB | depth | normals side by side. The first frame's depth (metres, .npy
-[H, W]) and normals (.npy [H, W, 3], OpenCV camera frame) are optional: without them that
-conditioning is zero, as for the 5 % of training samples whose conditioning was dropped.
+plus DIR/preview.mp4, RGB | depth | normals side by side. The first frame's depth (a PNG or .npy
+[H, W]: value x --depth-scale metres, default 0.001 = millimetres, as `dataengine annotate` reads
+depth files; first_frame.py) and normals (.npy [H, W, 3], OpenCV camera frame) are optional:
+without them that conditioning is zero, as for the 5 % of training samples whose conditioning
+was dropped. Every input and option is checked before the model loads (sizes from file headers,
+numbers within arg_bounds.py, text UTF-8); the sampled video is checked before it is written.
 The same run, inputs and seed give the same sample. `--reconstruct` chains `world-model
 reconstruct` (DIR/recon: refined depth and per-frame point clouds), mapping the relative depth to
 metres with --near/--far (default: fitted from the normals). `--layout tesseract` also writes
@@ -27,11 +31,16 @@ import numpy as np
 import torch
 
 from dataengine.errors import InputError
+from world_model.arg_bounds import MAX_FRAMES, MAX_SEED, MAX_STEPS
+from world_model.outputs_guard import check_new_folder
+from world_model.text_input import check_text
 
 from . import batches
 from . import modalities as M
 from .codec import make_codec
+from .first_frame import DEFAULT_DEPTH_SCALE, frame_item, read_first_frame
 from .model import ModelConfig, RGBDNTransformer
+from .output_checks import check_sampled
 from .sample import Guidance, sample
 from .schedule import Schedule
 from .text import MiniLMText, T5Text, prompt
@@ -68,57 +77,48 @@ def run_modalities(train_cfg: dict) -> tuple[str, ...]:
     return tuple(train_cfg.get("modalities", batches.MODALITIES))
 
 
-def first_frame(image: Path, depth: Path | None, normal: Path | None, size: tuple[int, int]) -> dict:
-    """The loader-like item of the first frame, resized to the run's size."""
-    import cv2
-
-    H, W = size
-    bgr = cv2.imread(str(image), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise InputError(f"{image}: not a readable image")
-    rgb = cv2.resize(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), (W, H), interpolation=cv2.INTER_AREA)
-    item = {"rgb": torch.from_numpy(rgb).permute(2, 0, 1)[None], "instruction": "", "embodiment": "",
-            "key": image.stem, "depth_kind": "metric"}
-    if depth is not None:
-        d = _load_npy(depth, 2)
-        d = cv2.resize(d.astype(np.float32), (W, H), interpolation=cv2.INTER_NEAREST)
-        item["depth"] = torch.from_numpy(d)[None, None]
-    if normal is not None:
-        n = cv2.resize(_load_npy(normal, 3).astype(np.float32), (W, H), interpolation=cv2.INTER_NEAREST)
-        item["normal"] = torch.from_numpy(n).permute(2, 0, 1)[None]
-    return item
+def first_frame(image: Path, depth: Path | None, normal: Path | None, size: tuple[int, int],
+                depth_scale: float = DEFAULT_DEPTH_SCALE) -> dict:
+    """The loader-like item of the first frame, resized to the run's size (first_frame.py reads
+    and checks the files)."""
+    return frame_item(read_first_frame(image, depth, normal, depth_scale), size, image.stem)
 
 
-def _load_npy(path: Path, ndim: int) -> np.ndarray:
-    try:
-        arr = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{path}: not a readable .npy file ({exc})") from None
-    if arr.ndim != ndim or (ndim == 3 and arr.shape[-1] != 3) or not np.isfinite(arr).all():
-        raise InputError(f"{path}: expected a finite {'[H, W]' if ndim == 2 else '[H, W, 3]'} array, "
-                         f"got {list(arr.shape)}")
-    return arr
+def check_request(instruction, embodiment, seed: int, frames: int | None, steps: int | None) -> None:
+    """The API's arguments within the CLI's bounds (arg_bounds.py), before a model loads."""
+    check_text(instruction, "instruction")
+    check_text(embodiment, "embodiment")
+    for name, value, low, high in (("seed", seed, 0, MAX_SEED), ("frames", frames, 1, MAX_FRAMES),
+                                   ("steps", steps, 1, MAX_STEPS)):
+        if value is not None and not (isinstance(value, int) and low <= value <= high):
+            raise InputError(f"{name}: expected an integer from {low} to {high}, got {str(value)[:40]}")
 
 
 def generate(run: Path, image: Path, instruction: str, out: Path, embodiment: str = "franka_panda",
              depth: Path | None = None, normal: Path | None = None, seed: int = 0,
              frames: int | None = None, steps: int | None = None, guidance: Guidance = Guidance(),
-             layout: str = "dataset") -> Path:
+             layout: str = "dataset", depth_scale: float = DEFAULT_DEPTH_SCALE) -> Path:
+    # Everything the user gave is checked before the model loads and before the work.
+    check_request(instruction, embodiment, seed, frames, steps)
+    check_new_folder(out, "--out")
+    frame = read_first_frame(image, depth, normal, depth_scale)
     model, schedule, codec, text_encoder, cfg, ckpt = load_run(run)
     if layout == "tesseract" and len(run_modalities(cfg)) < 3:
         raise InputError(f"--layout tesseract needs depth and normals; {run} predicts "
                          f"{', '.join(run_modalities(cfg))} only")
     H, W, F = cfg["height"], cfg["width"], frames or cfg["frames"]
-    item = first_frame(image, depth, normal, (H, W))
+    item = frame_item(frame, (H, W), image.stem)
     item.update(instruction=instruction, embodiment=embodiment)
     b = batches.make_batch(batches.collate([item], run_modalities(cfg)), codec)
     text = text_encoder([prompt(instruction, embodiment)])
     z = sample(model, schedule, b.cond[:, :1], F, text, seed=seed, steps=steps, guidance=guidance)
     video = batches.decode(codec, z)[0]                                     # [F, 9, H, W]
+    check_sampled(video[:, :3], item["rgb"], f"{run} ({ckpt.name})")
     episode = _episode(video, instruction, embodiment, image.stem, H, W, run_modalities(cfg))
     description = {"model": "tesseract_rgbdn", "run": str(run), "checkpoint": ckpt.name, "seed": seed,
                    "prompt": prompt(instruction, embodiment), "image": image.name,
-                   "given": {"depth": depth is not None, "normal": normal is not None}}
+                   "given": {"depth": depth is not None, "normal": normal is not None},
+                   **({"depth_scale_m": depth_scale} if depth is not None else {})}
     from dataengine.episode_writer import write_episodes
 
     out = write_episodes([episode], out, "generated", seed=seed, description=description)
@@ -174,24 +174,33 @@ def _preview(path: Path, cam) -> None:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--image", required=True, type=Path, help="the first frame (PNG/JPEG)")
-    p.add_argument("--instruction", required=True, help="what the robot should do")
+    from world_model import arg_bounds as B
+
+    p.add_argument("--image", required=True, type=Path, help="the first frame (PNG/JPEG, at most 4096 px a side)")
+    p.add_argument("--instruction", required=True, type=B.text, help="what the robot should do")
     p.add_argument("--run", required=True, type=Path, help="a training run folder (world-model train)")
-    p.add_argument("--out", required=True, type=Path, help="output dataset folder")
-    p.add_argument("--embodiment", default="franka_panda", help="robot (the prompt's robot name)")
-    p.add_argument("--depth", type=Path, help="first frame's depth, .npy [H, W] metres")
-    p.add_argument("--normal", type=Path, help="first frame's normals, .npy [H, W, 3], OpenCV camera frame")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, type=Path, help="output dataset folder (new or empty)")
+    p.add_argument("--embodiment", default="franka_panda", type=B.text, help="robot (the prompt's robot name)")
+    p.add_argument("--depth", type=Path, help="first frame's depth: 8/16-bit PNG or .npy [H, W], value x "
+                   "--depth-scale metres, 0 = invalid (as dataengine annotate's depth files)")
+    p.add_argument("--depth-scale", type=B.metres, default=DEFAULT_DEPTH_SCALE,
+                   help="metres per stored --depth unit (default 0.001: millimetres, annotate's default; "
+                        "1 for a float .npy in metres)")
+    p.add_argument("--normal", type=Path, help="first frame's normals: .npy [H, W, 3] or a (n + 1) / 2 PNG, "
+                                               "OpenCV camera frame")
+    p.add_argument("--seed", type=B.int_in(0, B.MAX_SEED), default=0, help=f"0 to {B.MAX_SEED}")
     p.add_argument("--layout", choices=["dataset", "tesseract"], default="dataset",
                    help="tesseract: also DIR/tesseract/<id>.mp4, TesserAct's RGB | depth | normals video")
-    p.add_argument("--frames", type=int, help="frames to generate (default: the run's)")
-    p.add_argument("--steps", type=int, help="sampling steps (default 50)")
+    p.add_argument("--frames", type=B.int_in(1, B.MAX_FRAMES),
+                   help=f"frames to generate, at most {B.MAX_FRAMES} (default: the run's)")
+    p.add_argument("--steps", type=B.int_in(1, B.MAX_STEPS), help=f"sampling steps, at most {B.MAX_STEPS} "
+                                                                    "(default 50)")
     p.add_argument("--no-guidance", action="store_true", help="one pass per step (s_text = s_image = 1)")
     p.add_argument("--reconstruct", action="store_true",
                    help="then run `world-model reconstruct` on the sample into DIR/recon (4D point clouds)")
-    p.add_argument("--near", type=float, help="with --reconstruct: metres of relative depth 0 (default: the "
+    p.add_argument("--near", type=B.metres, help="with --reconstruct: metres of relative depth 0 (default: the "
                    "far/near ratio fitted from the generated normals, as `world-model reconstruct` does)")
-    p.add_argument("--far", type=float, help="with --reconstruct: metres of relative depth 1 (see --near)")
+    p.add_argument("--far", type=B.metres, help="with --reconstruct: metres of relative depth 1 (see --near)")
 
 
 def run(args) -> int:
@@ -199,12 +208,11 @@ def run(args) -> int:
         path = getattr(args, name)
         if path is not None and not path.is_file():
             raise InputError(f"--{name} {path}: no such file")
-    for name in ("frames", "steps"):
-        if getattr(args, name) is not None and getattr(args, name) < 1:
-            raise InputError(f"--{name} must be at least 1")
+    if args.near is not None and args.far is not None and args.near >= args.far:
+        raise InputError(f"--near {args.near} must be less than --far {args.far}")
     guidance = Guidance(1.0, 1.0) if args.no_guidance else Guidance()
     out = generate(args.run, args.image, args.instruction, args.out, args.embodiment, args.depth,
-                   args.normal, args.seed, args.frames, args.steps, guidance, args.layout)
+                   args.normal, args.seed, args.frames, args.steps, guidance, args.layout, args.depth_scale)
     print(f"wrote {out} (one sample) and {out / 'preview.mp4'}"
           + (f"; TesserAct layout in {out / 'tesseract'}" if args.layout == "tesseract" else ""))
     if args.reconstruct:

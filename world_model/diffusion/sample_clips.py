@@ -16,6 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from dataengine.errors import InputError
+from world_model.arg_bounds import MAX_SEED, distinct
+from world_model.outputs_guard import check_new_folder
 
 from .evaluate import predict
 from .generate import load_run, run_modalities
@@ -28,6 +30,10 @@ def sample_clips(run: Path, data: str, out: Path, keys=None, samples: int | None
     from dataengine import open_dataset
     from dataengine.episode_writer import write_episodes
 
+    check_new_folder(out, "--out")             # before the sampling, not after it
+    seeds = distinct(list(seeds), "--seeds")
+    if not seeds or not all(isinstance(s, int) and 0 <= s <= MAX_SEED for s in seeds):
+        raise InputError(f"--seeds: expected integers from 0 to {MAX_SEED}")
     model, schedule, codec, text, cfg, ckpt = load_run(run)
     ds = open_dataset(data, split=split, modalities=["rgb", "depth", "normal"], num_frames=cfg["frames"],
                       resize=(cfg["height"], cfg["width"]))
@@ -68,20 +74,26 @@ def _episode(item: dict, pred: dict, seed: int):
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from world_model import arg_bounds as B
+
     p.add_argument("run", type=Path, help="a training run folder (world-model train)")
     p.add_argument("data", help="dataset folder, manifest or shard")
-    p.add_argument("--out", required=True, type=Path, help="output dataset folder")
-    p.add_argument("--keys", nargs="+", help="only these clips")
-    p.add_argument("--samples", type=int, help="at most N clips")
-    p.add_argument("--split", help="only this split (e.g. val)")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0], help="one sample per clip and seed")
-    p.add_argument("--steps", type=int, help="sampling steps (default 50)")
+    p.add_argument("--out", required=True, type=Path, help="output dataset folder (new or empty)")
+    p.add_argument("--keys", nargs="+", type=B.text, help="only these clips")
+    p.add_argument("--samples", type=B.int_in(1, B.MAX_CLIPS), help="at most N clips")
+    p.add_argument("--split", type=B.text, help="only this split (e.g. val)")
+    p.add_argument("--seeds", type=B.int_in(0, B.MAX_SEED), nargs="+", default=[0],
+                   help=f"one sample per clip and seed (0 to {B.MAX_SEED}, distinct, at most {B.MAX_SEEDS})")
+    p.add_argument("--steps", type=B.int_in(1, B.MAX_STEPS), help=f"sampling steps, at most {B.MAX_STEPS} "
+                                                                    "(default 50)")
     p.add_argument("--no-guidance", action="store_true")
 
 
 def run(args) -> int:
-    if args.samples is not None and args.samples < 1:
-        raise InputError(f"--samples must be at least 1, got {args.samples}")
+    from world_model.arg_bounds import MAX_SEEDS
+
+    if len(args.seeds) > MAX_SEEDS:
+        raise InputError(f"--seeds: {len(args.seeds)} seeds, at most {MAX_SEEDS}")
     out = sample_clips(args.run, args.data, args.out, args.keys, args.samples, args.split, args.seeds,
                        args.steps, Guidance(1.0, 1.0) if args.no_guidance else Guidance())
     print(f"wrote {out}")

@@ -17,14 +17,19 @@ from .fvd import summary_line as fvd_line
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from world_model import arg_bounds as B
+
     p.add_argument("run", type=Path, help="a training run folder (world-model train)")
     p.add_argument("data", help="dataset folder, manifest or shard")
     p.add_argument("--table", type=int, required=True, choices=[2, 3], help="which of the paper's tables")
-    p.add_argument("--samples-per-clip", type=int, default=1, help="sampled futures per clip (paper: 10)")
-    p.add_argument("--clips", type=int, help="at most N clips")
-    p.add_argument("--split", default="val", help="the held-out split (default val)")
-    p.add_argument("--steps", type=int, help="sampling steps (default 50)")
-    p.add_argument("--json", type=Path, required=True, help="write every row and the means here")
+    p.add_argument("--samples-per-clip", type=B.int_in(1, B.MAX_SAMPLES_PER_CLIP), default=1,
+                   help=f"sampled futures per clip (paper: 10; at most {B.MAX_SAMPLES_PER_CLIP})")
+    p.add_argument("--clips", type=B.int_in(1, B.MAX_CLIPS), help="at most N clips")
+    p.add_argument("--split", default="val", type=B.text, help="the held-out split (default val)")
+    p.add_argument("--steps", type=B.int_in(1, B.MAX_STEPS), help=f"sampling steps, at most {B.MAX_STEPS} "
+                                                                    "(default 50)")
+    p.add_argument("--json", type=Path, required=True, help="write every row and the means here (a metric "
+                   "that could not be computed is null: JSON has no NaN)")
     p.add_argument("--report", type=Path, help="a folder for the Markdown table and videos")
     b = p.add_argument_group("Table 2 baselines (table2.py; the same clips and seeds as the model)")
     b.add_argument("--rgb-only", type=Path, help="the RGB-only twin's run (world-model train --modalities rgb): "
@@ -46,6 +51,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     if args.samples_per_clip < 1 or (args.clips is not None and args.clips < 1):
         raise InputError("--samples-per-clip and --clips must be at least 1")
+    check_outputs(args)
     if args.table == 3:
         return run_table3(args)
     from .table2 import Baselines, evaluate_table2
@@ -85,12 +91,45 @@ def run_table3(args) -> int:
     return 0
 
 
+def check_outputs(args) -> None:
+    """--json and --report, before any work: neither replaces a dataset's or run's files."""
+    from world_model.outputs_guard import check_json_output, check_owned_folder
+
+    check_json_output(args.json, "--json")
+    if args.report is not None:
+        check_owned_folder(args.report, "--report", [args.run, args.data])
+
+
 def _write_json(path: Path, result: dict) -> None:
-    """Under a temporary name, then renamed: a killed run never leaves half a JSON."""
+    """Under a temporary name, then renamed: a killed run never leaves half a JSON. NaN and inf
+    (a metric without moving pixels or metric depth) become null, and `nulls` says how many."""
+    from dataengine.shards import atomic_write_bytes
+
+    doc, count = finite_json(result)
+    if count:
+        doc["nulls"] = {"count": count, "meaning": "a metric that could not be computed (no moving pixels, "
+                        "no metric depth or normals, or a non-finite value): JSON has no NaN or Infinity"}
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(result, indent=1, default=float))
-    tmp.replace(path)
+    atomic_write_bytes(path, json.dumps(doc, indent=1, allow_nan=False, default=float).encode())
+
+
+def finite_json(value):
+    """(value with every NaN / inf float, NumPy scalars included, replaced by None, how many)."""
+    if isinstance(value, dict):
+        pairs = [(k, finite_json(v)) for k, v in value.items()]
+        return {k: v for k, (v, _) in pairs}, sum(n for _, (_, n) in pairs)
+    if isinstance(value, (list, tuple)):
+        parts = [finite_json(v) for v in value]
+        return [v for v, _ in parts], sum(n for _, n in parts)
+    if isinstance(value, (float, np.floating)):
+        return (float(value), 0) if np.isfinite(value) else (None, 1)
+    if isinstance(value, np.integer):
+        return int(value), 0
+    if isinstance(value, np.ndarray):
+        return finite_json(value.tolist())
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):   # a 0-d tensor or array
+        return finite_json(value.item())
+    return value, 0
 
 
 def write_report(folder: Path, result: dict, videos: list) -> None:

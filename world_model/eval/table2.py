@@ -276,6 +276,7 @@ def evaluate_table2(run: Path, data: str, split: str | None = "val", samples_per
 
     from dataengine import open_dataset
     from dataengine.errors import InputError
+    from world_model.diffusion.clip_checks import check_clip
     from world_model.diffusion.evaluate import predict
     from world_model.diffusion.generate import load_run, run_modalities
 
@@ -295,6 +296,7 @@ def evaluate_table2(run: Path, data: str, split: str | None = "val", samples_per
     for i, item in enumerate(tqdm(ds, total=clips, unit="clip", desc="table 2", disable=not progress)):
         if clips is not None and i >= clips:
             break
+        check_clip(item, cfg["frames"], str(data))     # finite, and no frames repeated to fill it
         rows += _clip_rows(item, truth_of(item), samples_per_clip, steps, predict_model, extra, kept, fvd)
     if not rows:
         raise InputError(f"{data}: no clips in split {split!r} to evaluate")

@@ -217,6 +217,7 @@ def evaluate_table3(run, data: str, split: str | None = "val", samples_per_clip:
     from tqdm import tqdm
 
     from dataengine import open_dataset
+    from world_model.diffusion.clip_checks import check_clip
 
     from .lpips_local import LocalLPIPS
 
@@ -230,6 +231,8 @@ def evaluate_table3(run, data: str, split: str | None = "val", samples_per_clip:
                          + (f" among {', '.join(views)}" if views else "") + " (Table 3 renders into other cameras)")
     lpips, rows, kept, t0 = LocalLPIPS(), [], [], time.perf_counter()
     for src_item, view_items in tqdm(todo, unit="clip", desc="table 3", disable=not progress):
+        for item in (src_item, *view_items.values()):   # finite, and no frames repeated to fill them
+            check_clip(item, cfg["frames"], str(data))
         r, k = _clip_rows(methods, src_item, view_items, samples_per_clip, lpips)
         rows += r
         kept.append(k)

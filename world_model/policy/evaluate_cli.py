@@ -55,6 +55,10 @@ def _ensemble(members: list):
 def run(args) -> int:
     if args.episodes < 1:
         raise InputError(f"--episodes must be at least 1, got {args.episodes}")
+    if args.json is not None:      # before the rollouts: never replaces a dataset's or run's file
+        from world_model.outputs_guard import check_json_output
+
+        check_json_output(args.json, "--json")
     import torch
 
     torch.set_num_threads(1)          # small models: thread waits on a busy machine cost more than they give

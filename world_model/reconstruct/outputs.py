@@ -25,6 +25,16 @@ SUMMARY = "summary.json"
 CLIP_FILE = re.compile(r"depth\.npy|frame_\d{6}\.ply|\..+\.\d+\.tmp")
 
 
+def check_destinations(out: Path, source: str, rrd: Path | None) -> None:
+    """Before any work: --out is no dataset or run folder, holds no input and lies under no
+    regular file; --rrd replaces no dataset's or run's file (world_model/outputs_guard.py)."""
+    from world_model.outputs_guard import check_file_output, check_owned_folder
+
+    check_owned_folder(out, "--out", [source])
+    if rrd is not None:
+        check_file_output(rrd, "--rrd")
+
+
 def clip_folder(out: Path, key: str) -> Path:
     return out / key.replace("/", "_")
 

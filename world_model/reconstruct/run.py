@@ -29,7 +29,7 @@ from tqdm import tqdm
 from dataengine.errors import InputError
 
 from .frame_select import frame_indices, parse_frames, select
-from .outputs import Summary, clear_previous_run, clip_folder, write_clip
+from .outputs import Summary, check_destinations, clear_previous_run, clip_folder, write_clip
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -293,6 +293,7 @@ def _report(bar, out: Path, key: str, res, seconds: float, rng) -> None:
 
 
 def run(args) -> int:
+    check_destinations(args.out, args.source, args.rrd)
     ds, preset, solver = _prepare(args)
     bar = tqdm(total=_expected_clips(ds, args), unit="clip", desc="reconstruct", file=sys.stderr,
                dynamic_ncols=True, position=0)

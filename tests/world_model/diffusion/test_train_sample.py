@@ -114,7 +114,14 @@ def test_generate_names_bad_inputs(tmp_path, capsys):
     assert main(["generate", "--image", str(tmp_path / "none.png"), "--instruction", "x", "--run",
                  str(tmp_path), "--out", str(tmp_path / "o")]) == 2
     assert "none.png: no such file" in capsys.readouterr().err
-    (tmp_path / "img.png").write_bytes(b"not an image")
+    (tmp_path / "img.png").write_bytes(b"not an image")   # inputs are read before the run loads
+    assert main(["generate", "--image", str(tmp_path / "img.png"), "--instruction", "x", "--run",
+                 str(tmp_path), "--out", str(tmp_path / "o")]) == 2
+    assert "img.png: not a readable image" in capsys.readouterr().err
+    import cv2
+    import numpy as np
+
+    cv2.imwrite(str(tmp_path / "img.png"), np.zeros((8, 8, 3), np.uint8))
     assert main(["generate", "--image", str(tmp_path / "img.png"), "--instruction", "x", "--run",
                  str(tmp_path), "--out", str(tmp_path / "o")]) == 2
     assert "no checkpoint" in capsys.readouterr().err
