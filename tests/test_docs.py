@@ -121,20 +121,19 @@ def test_there_are_results_pages():
 
 @pytest.mark.parametrize("page", RESULTS, ids=lambda p: p.name)
 def test_results_page_names_command_commit_machine_date(page):
-    fields = _fields(page)
+    name, fields = page.relative_to(ROOT) if page.is_relative_to(ROOT) else page, _fields(page)
     missing = [f for f in FIELDS if f not in fields]
-    assert not missing, f"{page.relative_to(ROOT)} lacks the lines '- {': ...', '- '.join(missing)}: ...'"
+    assert not missing, f"{name} lacks the lines " + ", ".join(f"'- {f}: ...'" for f in missing)
     assert re.search(r"`[^`]*(python|world-model|dataengine)[^`]*`", fields["Command"]), \
-        f"{page.relative_to(ROOT)}: Command names no command in backticks: {fields['Command']}"
+        f"{name}: Command names no command in backticks: {fields['Command']}"
     commit = re.match(r"`?([0-9a-f]{7,40})\b", fields["Commit"])
-    assert commit, f"{page.relative_to(ROOT)}: Commit is not a commit hash: {fields['Commit']}"
-    assert re.fullmatch(r"20\d\d-[01]\d-[0-3]\d", fields["Date"]), \
-        f"{page.relative_to(ROOT)}: Date is not YYYY-MM-DD: {fields['Date']}"
-    assert "|---" in page.read_text(), f"{page.relative_to(ROOT)} has no table"
+    assert commit, f"{name}: Commit is not a commit hash: {fields['Commit']}"
+    assert re.fullmatch(r"20\d\d-[01]\d-[0-3]\d", fields["Date"]), f"{name}: Date is not YYYY-MM-DD: {fields['Date']}"
+    assert "|---" in page.read_text(), f"{name} has no table"
     if (ROOT / ".git").exists():
         found = subprocess.run(["git", "-C", str(ROOT), "cat-file", "-e", f"{commit[1]}^{{commit}}"],
                                capture_output=True)
-        assert found.returncode == 0, f"{page.relative_to(ROOT)}: commit {commit[1]} is not in this repository"
+        assert found.returncode == 0, f"{name}: commit {commit[1]} is not in this repository"
 
 
 def test_readme_stays_short_and_links_every_results_page():
