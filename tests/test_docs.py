@@ -166,3 +166,9 @@ def test_no_link_leaves_the_repository(doc):
     assert not outside, f"{doc.relative_to(ROOT)} links outside the repository: {outside}"
     # Nor names a folder beside the clone (the shared notes of one machine) in plain text.
     assert "../shared" not in doc.read_text(), f"{doc.relative_to(ROOT)} names ../shared, outside the repository"
+
+
+def test_every_design_page_is_linked():
+    linked = {target for doc in DOCS for target, _ in _targets(doc)}
+    orphans = [p.name for p in DESIGN if p.resolve() not in linked]
+    assert not orphans, f"no page links these docs/design pages: {orphans}"
