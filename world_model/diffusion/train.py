@@ -18,6 +18,7 @@ the model, its forward (bf16 autocast where the preset asks) and the optimizer r
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from dataclasses import asdict, dataclass, field
@@ -26,7 +27,9 @@ from pathlib import Path
 import torch
 
 from dataengine.errors import InputError
-from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+from dataengine.models.checkpoint import save_checkpoint
+from dataengine.shards import atomic_write_bytes
+from dataengine.models.run_lock import RunLock
 
 from . import batches
 from . import distributed as D
@@ -34,7 +37,8 @@ from .codec import CogVideoXVAE, PixelUnshuffle
 from .curves import Curves
 from .model import RGBDNTransformer, get_preset
 from .schedule import Schedule
-from .train_state import check_run_folder, flatten_optimizer, unflatten_optimizer
+from .resume import restore_point
+from .train_state import check_run_folder, flatten_optimizer, keep_metrics_until
 
 PRECISIONS = ("fp32", "bf16")
 
@@ -72,6 +76,11 @@ TRAIN_PRESETS = {
                          warmup=200, objective="release", precision="bf16", grad_checkpointing=True,
                          parallel="fsdp", checkpoint_every=1000),
 }
+
+
+class NonFiniteError(InputError):
+    """A non-finite loss, gradient or weight: training stops before it reaches the weights or a
+    checkpoint (exit 2: the data is the usual cause, e.g. an inf depth pixel)."""
 
 
 def run_identity(cfg: TrainConfig) -> dict:
@@ -195,6 +204,8 @@ class Trainer:
         loss.backward()
         norm = torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.cfg.grad_clip)
         norm = norm.full_tensor() if D.is_sharded(self.model) else norm
+        if not torch.isfinite(norm):     # one step with it would make every weight NaN
+            raise NonFiniteError(f"step {self.step + 1}: the gradient norm is {float(norm)}")
         self.opt.step()
         with torch.no_grad():
             for k, v in self.model.state_dict().items():
@@ -212,6 +223,10 @@ class Trainer:
         model, ema = D.full_model_state(self.model), D.full_tensors(self.ema)
         if self.rank != 0:              # the gathered copies live on rank 0 alone
             return None
+        for name, state in (("model", model), ("ema", ema)):
+            bad = next((k for k, v in state.items() if v.is_floating_point() and not torch.isfinite(v).all()), None)
+            if bad is not None:
+                raise NonFiniteError(f"step {self.step}: {name} weight {bad} is not finite; no checkpoint written")
         opt, opt_meta = flatten_optimizer(opt_state)
         tensors = {"model": model, "ema": ema, "optimizer": opt, "rng": {"noise": self.gen.get_state()}}
         state = {"step": self.step, "epoch": self.epoch, "batch_in_epoch": self.batch_in_epoch,
@@ -220,15 +235,18 @@ class Trainer:
                   "data": str(self.data), "codec": self.codec.describe(), "text": self.text.describe()}
         return save_checkpoint(self.out, self.step, tensors, config, state)
 
-    def restore(self, folder: Path) -> None:
-        """Every rank reads the (full) checkpoint and keeps its part."""
-        tensors, config, state = load_checkpoint(folder, ("model", "ema", "optimizer", "rng"))
-        D.load_model_state(self.model, tensors["model"])
-        self.ema = D.shard_like(tensors["ema"], self.ema)
-        D.load_optimizer_state(self.model, self.opt,
-                               unflatten_optimizer(tensors["optimizer"], state["optimizer_meta"]))
-        self.gen.set_state(tensors["rng"]["noise"])
-        self.step, self.epoch, self.batch_in_epoch = state["step"], state["epoch"], state["batch_in_epoch"]
+    def restore(self, run: Path) -> Path | None:
+        """Every rank reads the (full) checkpoint and keeps its part: the newest one that passes
+        train_state.restore_point's checks (a damaged newer one is named on stderr)."""
+        point = restore_point(run, self.model, self.gen)
+        if point is None:
+            return None
+        D.load_model_state(self.model, point.model)
+        self.ema = D.shard_like(point.ema, self.ema)
+        D.load_optimizer_state(self.model, self.opt, point.optimizer)
+        self.gen.set_state(point.rng)
+        self.step, self.epoch, self.batch_in_epoch = point.step, point.epoch, point.batch_in_epoch
+        return point.folder
 
 
 def train(data, out: Path, cfg: TrainConfig, max_steps: int, resume: bool = False,
@@ -238,10 +256,32 @@ def train(data, out: Path, cfg: TrainConfig, max_steps: int, resume: bool = Fals
     at the end either way); returns this call's metric rows. `rrd`: also log the loss curves (total
     and per modality, gradient norm) to a rerun recording there. `data`: one dataset, or a list
     mixed with `weights` (sampling rates), each member at `sizes[i]` = (H, W, frames) or the
-    config's size when None."""
+    config's size when None. Rank 0 holds RUN's lock (run_lock.py) throughout: a second training
+    into the same folder is an InputError naming the first's PID."""
+    from dataengine.models.checkpoint import latest_checkpoint, remove_temporaries
+
+    out = Path(out)
+    lock = RunLock(out) if int(os.environ.get("RANK", "0")) == 0 else None
+    if lock is not None:
+        lock.acquire()
+        remove_temporaries(out)             # left by a run killed inside a checkpoint write
+    try:
+        trainer = _open_run(data, out, cfg, resume, weights, sizes, device)
+        return _loop(trainer, cfg, max_steps, progress, max_seconds, rrd)
+    except NonFiniteError as exc:
+        kept = latest_checkpoint(out) if lock is not None else None
+        raise NonFiniteError(f"{out}: {exc}; training stopped before it reached the weights, "
+                             + (f"{kept.name} stays the latest checkpoint" if kept else "no checkpoint was written")
+                             + f" (check the data: dataengine verify {data})") from None
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _loop(trainer: Trainer, cfg: TrainConfig, max_steps: int, progress: bool, max_seconds: float | None,
+          rrd: Path | None) -> list[dict]:
     from tqdm import tqdm
 
-    trainer = _open_run(data, Path(out), cfg, resume, weights, sizes, device)
     lead = trainer.rank == 0                 # only rank 0 writes the run folder
     rows, t0 = [], time.perf_counter()
     bar = tqdm(total=max_steps, initial=trainer.step, unit="step", desc="train", disable=not (progress and lead))
@@ -252,6 +292,9 @@ def train(data, out: Path, cfg: TrainConfig, max_steps: int, resume: bool = Fals
             if trainer.step >= max_steps:
                 break
             loss, value, parts = trainer.loss(batch)
+            if not math.isfinite(value):     # the same global value on every rank: all stop together
+                raise NonFiniteError(f"step {trainer.step + 1}: the loss is {value} on samples "
+                                     f"{', '.join(batch['key'][:4])}")
             norm = trainer.update(loss)
             row = {"step": trainer.step, "loss": value, **parts, "grad_norm": norm,
                    "seconds": round(time.perf_counter() - t0, 3)}
@@ -278,18 +321,20 @@ def train(data, out: Path, cfg: TrainConfig, max_steps: int, resume: bool = Fals
 
 
 def _open_run(data, out: Path, cfg: TrainConfig, resume: bool, weights, sizes, device: str) -> Trainer:
-    """The trainer, resumed from the run folder's latest checkpoint with --resume (every rank reads
-    it); rank 0 checks and records the run's identity."""
+    """The trainer, resumed from the run folder's newest intact checkpoint with --resume (every rank
+    reads it); rank 0 checks and records the run's identity and cuts metrics.jsonl back to the
+    resumed step (steps after it are trained and logged again)."""
     paths = [data] if isinstance(data, (str, Path)) else data
     spec = {"train": run_identity(cfg), "data": [str(d) for d in paths], "weights": weights, "sizes": sizes}
     if int(os.environ.get("RANK", "0")) == 0:
         check_run_folder(out, spec, resume)      # before any rank builds a model
     trainer = Trainer(data, out, cfg, weights, sizes, device)
-    if resume and (ckpt := latest_checkpoint(out)) is not None:
-        trainer.restore(ckpt)
+    if resume:
+        trainer.restore(out)
     if trainer.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "train_config.json").write_text(json.dumps(spec, indent=1, sort_keys=True))
+        keep_metrics_until(out / "metrics.jsonl", trainer.step)
+        atomic_write_bytes(out / "train_config.json", json.dumps(spec, indent=1, sort_keys=True).encode())
     return trainer
 
 

@@ -14,6 +14,8 @@ from pathlib import Path
 import torch
 
 from dataengine.errors import InputError
+from dataengine.models.checkpoint import LATEST, checkpoint_folders, read_json
+from dataengine.shards import atomic_write_bytes
 
 
 def flatten_optimizer(opt_state: dict) -> tuple[dict[str, torch.Tensor], dict]:
@@ -39,11 +41,43 @@ def unflatten_optimizer(tensors: dict[str, torch.Tensor], meta: dict) -> dict:
 
 
 def check_run_folder(out: Path, spec: dict, resume: bool) -> None:
-    """A run folder is continued only with --resume and the same data and configuration."""
+    """A run folder is continued only with --resume and the same data and configuration. A folder
+    without a checkpoint holds no run yet (a training that failed before its first checkpoint,
+    on bad data say, must not refuse the same command again)."""
     saved = Path(out) / "train_config.json"
-    if not saved.is_file():
+    if not saved.is_file() or not has_checkpoint(out):
         return
     if not resume:
         raise InputError(f"{out}: holds a training run; pass --resume to continue it or choose another --out")
-    if json.loads(saved.read_text()) != json.loads(json.dumps(spec)):
+    try:
+        recorded = read_json(saved)
+    except InputError as exc:
+        raise InputError(f"{exc}; it records the run's identity: restore it or choose another --out") from None
+    if recorded != json.loads(json.dumps(spec)):
         raise InputError(f"{out}: was trained with another configuration or data ({saved}); resume with the same")
+
+
+def has_checkpoint(out: Path) -> bool:
+    return (Path(out) / "checkpoints" / LATEST).exists() or bool(checkpoint_folders(out))
+
+
+def keep_metrics_until(path: Path, step: int) -> int:
+    """Cut RUN/metrics.jsonl back to the rows of steps 1..`step` (what the checkpoint resumed from
+    has trained): rows past it are trained again and logged again, and a row a killed run left
+    half-written is dropped. Returns the rows dropped."""
+    path = Path(path)
+    if not path.is_file():
+        return 0
+    kept, dropped = [], 0
+    for line in path.read_bytes().splitlines():
+        try:
+            row = json.loads(line)
+            keep = isinstance(row, dict) and isinstance(row.get("step"), int) and row["step"] <= step
+        except ValueError:
+            keep = False
+        if keep:
+            kept.append(line)
+        dropped += not keep
+    if dropped:
+        atomic_write_bytes(path, b"".join(line + b"\n" for line in kept))
+    return dropped
