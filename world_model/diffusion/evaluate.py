@@ -77,16 +77,12 @@ def score(pred: dict[str, np.ndarray], item: dict, mask: np.ndarray) -> dict[str
     `mask`; NaN where the clip lacks the modality or the mask is empty."""
     out = {"moving_px": int(mask.sum())}
     gt_rgb = item["rgb"].permute(0, 2, 3, 1).numpy().astype(np.float64)
-    err = (pred["rgb"].astype(np.float64) - gt_rgb)[mask]
-    out["psnr"] = psnr(err) if err.size else float("nan")
+    # in grey levels; identical pixels capped at 120 dB so that means over clips stay finite
+    out["psnr"] = R.psnr(pred["rgb"].astype(np.float64)[mask], gt_rgb[mask], 255.0, max_db=120.0) \
+        if mask.any() else float("nan")
     out["abs_rel"] = _abs_rel(pred["depth"], item, mask)
     out["normal_deg"] = _normal_deg(pred["normal"], item, mask)
     return out
-
-
-def psnr(err: np.ndarray, peak: float = 255.0) -> float:
-    """PSNR in dB of errors in grey levels (identical inputs: capped at 120 dB, not infinite)."""
-    return float(10 * np.log10(peak ** 2 / max(float(np.mean(err ** 2)), peak ** 2 * 1e-12)))
 
 
 def _abs_rel(pred_depth: np.ndarray, item: dict, mask: np.ndarray) -> float:

@@ -81,12 +81,12 @@ class Baselines:
 
 
 def rgb_scores(pred: np.ndarray, gt: np.ndarray) -> dict[str, float]:
-    """PSNR and SSIM over frames 1.. of uint8 [T, H, W, 3] videos."""
-    from torchmetrics.functional.image import peak_signal_noise_ratio, structural_similarity_index_measure
+    """PSNR (reconstruct.metrics.psnr) and SSIM over frames 1.. of uint8 [T, H, W, 3] videos."""
+    from torchmetrics.functional.image import structural_similarity_index_measure
 
     p = torch.from_numpy(pred[1:]).permute(0, 3, 1, 2).float() / 255
     g = torch.from_numpy(gt[1:]).permute(0, 3, 1, 2).float() / 255
-    return {"psnr": float(peak_signal_noise_ratio(p, g, data_range=1.0)),
+    return {"psnr": R.psnr(p, g, data_range=1.0),
             "ssim": float(structural_similarity_index_measure(p, g, data_range=1.0))}
 
 

@@ -115,12 +115,15 @@ def render_views(res, views: dict) -> dict:
 
 
 def view_scores(pred: np.ndarray, gt: np.ndarray, coverage: float, lpips) -> dict:
-    """PSNR, SSIM (torchmetrics, every frame), LPIPS (NaN when skipped), coverage."""
-    from torchmetrics.functional.image import peak_signal_noise_ratio, structural_similarity_index_measure
+    """PSNR (reconstruct.metrics.psnr), SSIM (torchmetrics; both over every frame), LPIPS (NaN when
+    skipped), coverage."""
+    from torchmetrics.functional.image import structural_similarity_index_measure
+
+    from world_model.reconstruct.metrics import psnr
 
     p = torch.from_numpy(pred).permute(0, 3, 1, 2).float() / 255
     g = torch.from_numpy(gt).permute(0, 3, 1, 2).float() / 255
-    return {"psnr": float(peak_signal_noise_ratio(p, g, data_range=1.0)),
+    return {"psnr": psnr(p, g, data_range=1.0),
             "ssim": float(structural_similarity_index_measure(p, g, data_range=1.0)),
             "lpips": lpips(pred, gt), "coverage": coverage}
 

@@ -1,4 +1,6 @@
-"""Depth, normal and point-cloud metrics for 4D reconstruction, as pure shape-checked functions.
+"""Depth, normal and point-cloud metrics for 4D reconstruction, as pure shape-checked functions,
+and the project's one PSNR (torchmetrics' functional PSNR behind a shape check), which Table 2,
+Table 3 and the moving-pixel scores all use.
 
 Conventions: depth maps are [H,W] (or any matching shape) with 0 or NaN where invalid; normals are
 [...,3] unit vectors (any convention, as long as prediction and ground truth share it).
@@ -107,6 +109,23 @@ def normal_metrics(pred, gt, mask=None) -> dict[str, float]:
         raise ValueError("normal_metrics: no pixel has both normals")
     return {"mean_deg": float(err.mean()), "median_deg": float(np.median(err)),
             "pct_11_25": float(100.0 * np.mean(err < 11.25))}
+
+
+def psnr(pred, gt, data_range: float, max_db: float | None = None) -> float:
+    """PSNR in dB of pred against gt over every element, 10 log10(data_range^2 / MSE), computed by
+    torchmetrics. Arrays or tensors of one shape (pick pixels first: pred[mask], gt[mask]); integer
+    inputs are compared as float32. Identical inputs give inf, or `max_db` when given (a ceiling
+    that keeps a mean over clips finite)."""
+    import torch
+    from torchmetrics.functional.image import peak_signal_noise_ratio
+
+    p, g = torch.as_tensor(pred), torch.as_tensor(gt)
+    if p.shape != g.shape:
+        raise ValueError(f"psnr: pred and gt shapes differ: {tuple(p.shape)} vs {tuple(g.shape)}")
+    if p.numel() == 0:
+        raise ValueError("psnr: no elements to compare")
+    value = float(peak_signal_noise_ratio(p, g, data_range=data_range))
+    return value if max_db is None else min(value, max_db)
 
 
 def chamfer_l1(a: np.ndarray, b: np.ndarray) -> float:

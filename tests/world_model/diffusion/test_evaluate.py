@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from world_model.diffusion.evaluate import copy_first_frame, moving_mask, psnr, score
+from world_model.diffusion.evaluate import copy_first_frame, moving_mask, score
 
 
 def _item(T=3, H=4, W=4):
@@ -20,11 +20,6 @@ def _item(T=3, H=4, W=4):
             "embodiment": "franka_panda", "key": "k"}
 
 
-def test_psnr_by_hand():
-    assert psnr(np.full(4, 10.0)) == pytest.approx(10 * np.log10(255 ** 2 / 100))
-    assert psnr(np.zeros(3)) == pytest.approx(120.0)
-
-
 def test_moving_mask_finds_colour_and_depth_changes_after_frame_0():
     m = moving_mask(_item())
     assert not m[0].any() and m[1:, 0, 0].all() and m[1:, 1, 1].all() and m.sum() == 4
@@ -36,7 +31,7 @@ def test_copy_first_frame_scores_as_computed_by_hand():
     assert pred["rgb"].shape == (3, 4, 4, 3) and (pred["rgb"] == 0).all()
     s = score(pred, item, moving_mask(item))
     # RGB: 2 of 4 moving pixels are off by 200 in every channel, 2 are exact
-    assert s["psnr"] == pytest.approx(psnr(np.array([200.0] * 6 + [0.0] * 6)))
+    assert s["psnr"] == pytest.approx(10 * np.log10(255 ** 2 / (200 ** 2 * 6 / 12)), rel=1e-6)   # float32 dB
     assert s["normal_deg"] == pytest.approx(0.0, abs=1e-3)
     assert s["moving_px"] == 4 and np.isfinite(s["abs_rel"])
 

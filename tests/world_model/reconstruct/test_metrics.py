@@ -66,6 +66,26 @@ def test_chamfer_l1_hand_computed():
     assert M.chamfer_l1(a, a) == 0.0
 
 
+def test_psnr_by_hand_and_as_torchmetrics():
+    import torch
+    from torchmetrics.functional.image import peak_signal_noise_ratio
+
+    gt = np.zeros(4)                                  # (torchmetrics' dB are float32: rel 1e-6)
+    assert M.psnr(np.full(4, 10.0), gt, 255.0) == pytest.approx(10 * np.log10(255 ** 2 / 100), rel=1e-6)
+    assert M.psnr(np.array([0.5, 0.0]), np.zeros(2), 1.0) == pytest.approx(10 * np.log10(8), rel=1e-6)
+    assert M.psnr(gt, gt, 255.0) == np.inf and M.psnr(gt, gt, 255.0, max_db=120.0) == 120.0
+    rng = np.random.default_rng(0)
+    p, g = torch.from_numpy(rng.random((2, 3, 5, 5))).float(), torch.from_numpy(rng.random((2, 3, 5, 5))).float()
+    assert M.psnr(p, g, 1.0) == float(peak_signal_noise_ratio(p, g, data_range=1.0))
+    a = rng.integers(0, 255, (3, 4), dtype=np.uint8)                  # integers compared as float: no wrap
+    assert M.psnr(a, 255 - a, 255.0) == pytest.approx(
+        10 * np.log10(255 ** 2 / np.mean((a.astype(float) - (255 - a)) ** 2)), rel=1e-6)
+    with pytest.raises(ValueError, match="shapes differ"):
+        M.psnr(np.ones(3), np.ones(4), 1.0)
+    with pytest.raises(ValueError, match="no elements"):
+        M.psnr(np.ones(0), np.ones(0), 1.0)
+
+
 def test_shape_checks():
     with pytest.raises(ValueError):
         M.abs_rel(np.ones(3), np.ones(4))
