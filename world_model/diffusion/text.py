@@ -4,7 +4,10 @@
 weights, loaded by transformers from that local folder (384-d tokens). `T5Text` (the paper preset):
 a T5 encoder from a local folder (T5-XXL, 4096-d, 226 tokens in CogVideoX). Nothing downloads; an
 absent package or folder is a named error. The encoders are frozen; embeddings are padded or cut
-to the model's `max_text_tokens`, padding zeroed (as CogVideoX's pipeline feeds T5's output).
+to the model's `max_text_tokens`. T5's are as CogVideoX's pipeline and the release compute them
+(`_get_t5_prompt_embeds`: the padded ids through the encoder with no attention mask, the padding
+positions' outputs kept); MiniLM's padding is masked and zeroed. `unconditional(n)` is the
+embedding of the empty prompt, the release's "without text" for guidance (sample.py).
 """
 
 from __future__ import annotations
@@ -30,6 +33,8 @@ def prompt(instruction: str, embodiment: str) -> str:
 
 
 class _HFText:
+    mask_padding = True
+
     def __init__(self, folder: Path, max_tokens: int, device="cpu"):
         self.folder, self.max_tokens, self.device = folder, max_tokens, device
 
@@ -38,11 +43,18 @@ class _HFText:
 
     @torch.no_grad()
     def __call__(self, prompts: list[str]) -> torch.Tensor:
-        """[B, max_tokens, dim] float32 token embeddings, zero past each prompt's end."""
+        """[B, max_tokens, dim] float32 token embeddings (zero past each prompt's end where the
+        padding is masked)."""
         tok = self.tokenizer(list(prompts), padding="max_length", truncation=True,
                              max_length=self.max_tokens, return_tensors="pt").to(self.device)
+        if not self.mask_padding:
+            return self.encoder(input_ids=tok["input_ids"])[0].float()
         hidden = self.encoder(input_ids=tok["input_ids"], attention_mask=tok["attention_mask"])[0]
         return (hidden * tok["attention_mask"][..., None]).float()
+
+    def unconditional(self, n: int) -> torch.Tensor:
+        """[n, max_tokens, dim]: the empty prompt's embedding (the release's negative prompt)."""
+        return self([""] * n)
 
 
 class MiniLMText(_HFText):
@@ -64,6 +76,8 @@ class MiniLMText(_HFText):
 
 
 class T5Text(_HFText):
+    mask_padding = False    # as CogVideoX and the release feed T5 (see the module's docstring)
+
     def __init__(self, folder: str | Path, max_tokens: int = 226, device="cpu", dtype=torch.float32):
         from transformers import AutoTokenizer, T5EncoderModel
 

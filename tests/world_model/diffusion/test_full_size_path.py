@@ -43,10 +43,16 @@ def test_vae_folder_round_trip_shape_and_frame_rule(folders):
         vae.encode(torch.zeros(1, 13, 3, 32, 32))
 
 
-def test_t5_folder_gives_padded_embeddings(folders):
+def test_t5_folder_gives_padded_embeddings_as_cogvideox_computes_them(folders):
+    """CogVideoX's and the release's `_get_t5_prompt_embeds`: padded ids, no attention mask."""
     t5 = T5Text(folders / "t5", max_tokens=10)
     emb = t5(["open the drawer Franka Emika Panda", "push"])
-    assert emb.shape == (2, 10, 16) and emb[1, 4:].abs().sum() == 0
+    ids = t5.tokenizer(["push"], padding="max_length", max_length=10, truncation=True,
+                       add_special_tokens=True, return_tensors="pt").input_ids
+    with torch.no_grad():
+        want = t5.encoder(ids)[0]
+    assert emb.shape == (2, 10, 16) and torch.allclose(emb[1], want[0], atol=1e-6)
+    assert emb[1, 4:].abs().sum() > 0 and t5.unconditional(1).shape == (1, 10, 16)
 
 
 def test_train_and_generate_through_the_vae_and_t5(built_dataset, folders, tmp_path):
