@@ -12,7 +12,7 @@
     training.py      the training loop;  run_folder.py  run folders, checkpoints, load_policy
     per_task.py      one model per task (`train --per-task`) acting as one policy; load_run
     ensemble.py      several training seeds of one model acting as one policy (`evaluate --ensemble`)
-    train.py         `world-model policy train`
+    train_cli.py     `world-model policy train` (the loop is training.py)
     oracle.py        the expert's recorded keyframes for an evaluation seed (oracle futures)
     rollout.py       one closed-loop episode;  evaluate.py  all tasks x episodes x policies
     table4.py        Wilson intervals, the paper's Table 4 layout and numbers
