@@ -9,6 +9,7 @@ turns pydantic's errors into one InputError whose lines name the file and the fi
 from __future__ import annotations
 
 import json
+import math
 from typing import Annotated, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, ValidationError
@@ -28,13 +29,17 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
 
 
-def Finite(**bounds):
-    """A finite float within bounds (ints accepted: JSON writes 1.0 as 1 from some writers)."""
-    return Field(allow_inf_nan=False, **bounds)
+def Finite(default=..., **bounds):
+    """A finite float within bounds (required unless a default is given)."""
+    return Field(default, allow_inf_nan=False, **bounds)
 
 
 def validate(model: type[M], data, where: str) -> M:
-    """`model` from parsed JSON, or InputError: one line per problem, `where: a.b[2]: what`."""
+    """`model` from parsed JSON, or InputError: one line per problem, `where: a.b[2]: what`.
+    No number anywhere may be NaN or inf (JSON's 1e400 parses as inf)."""
+    loc = _non_finite(data)
+    if loc is not None:
+        raise InputError(f"{where}: {format_loc(loc)}: not a finite number")
     try:     # JSON mode: arrays are tuples there, and strict still refuses "3" for 3 and 1.5 for 1
         return model.model_validate_json(json.dumps(data))
     except ValidationError as exc:
@@ -50,3 +55,17 @@ def _line(where: str, err: dict) -> str:
     got = err.get("input")
     got_text = "" if err["type"] == "missing" or isinstance(got, dict) else f" (got {short_repr(got)})"
     return f"{where}: {loc}: {clip(err['msg'], 300)}{got_text}"
+
+
+def _non_finite(data) -> tuple | None:
+    """The location of the first NaN or inf in nested lists and dicts, or None."""
+    stack = [(data, ())]
+    while stack:
+        value, loc = stack.pop()
+        if isinstance(value, float) and not math.isfinite(value):
+            return loc
+        if isinstance(value, dict):
+            stack.extend((v, loc + (str(k),)) for k, v in value.items())
+        elif isinstance(value, (list, tuple)):
+            stack.extend((v, loc + (i,)) for i, v in enumerate(value))
+    return None

@@ -13,11 +13,12 @@ import numpy as np
 import torch
 
 from dataengine.errors import InputError
-from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint, read_config, save_checkpoint
 from dataengine.shards import atomic_write_bytes
 
 from .actions import ActionCodec
 from .protocol import PolicyModel, make_policy, policy_name
+from .run_config import expected_tensors, parse_policy_config
 from .states import State
 from .text import InstructionEmbedder
 
@@ -60,23 +61,25 @@ class LoadedPolicy:
 
 def load_policy(run: Path, embed: InstructionEmbedder | None = None) -> LoadedPolicy:
     """The newest checkpoint of RUN as a policy; InputError naming RUN when it holds none (a
-    per-task run folder, whose subfolders are runs, is per_task.load_run's)."""
+    per-task run folder, whose subfolders are runs, is per_task.load_run's), and naming the file
+    and field when its config or weights are not what a policy run holds (run_config.py)."""
     run = Path(run)
     folder = latest_checkpoint(run) if run.is_dir() else None
     if folder is None:
         raise InputError(f"{run}: not a policy run folder (no checkpoints/latest; train one with "
                          "`world-model policy train DATA --model ... --out RUN`)")
-    tensors, config, _ = load_checkpoint(folder, ("model",))
-    if "policy" not in config:
-        raise InputError(f"{folder}/config.json: no 'policy' entry (not a policy checkpoint)")
-    model = make_policy(config["policy"])
+    where, raw = folder / "config.json", read_config(folder)
+    rc = parse_policy_config(raw, where)
+    policy = rc.policy.model_dump(exclude_none=True)
     try:
-        model.load_state_dict(tensors["model"])
-    except RuntimeError as exc:
+        tensors, config, _ = load_checkpoint(folder, ("model",), {"model": expected_tensors(policy, where)})
+    except InputError as exc:
         hint = ("; it was trained before the half-turn twin logit (its codec has no 'half_turn_twins': "
                 "10 outputs, this version's models 11, world_model/policy/actions.py): train it again"
-                if "half_turn_twins" not in config.get("codec", {}) else "")
-        raise InputError(f"{folder}/model.safetensors does not fit its config: {exc}{hint}") from None
+                if "half_turn_twins" not in raw["codec"] else "")
+        raise InputError(f"{exc}{hint}") from None
+    model = make_policy(policy)
+    model.load_state_dict(tensors["model"])       # names and shapes checked from the header
     model.eval()
-    return LoadedPolicy(policy_name(config["policy"]), model, ActionCodec(**config["codec"]), config,
+    return LoadedPolicy(policy_name(policy), model, ActionCodec(**raw["codec"]), config,
                         embed or InstructionEmbedder())

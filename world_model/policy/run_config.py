@@ -1,0 +1,107 @@
+"""A policy run's checkpoint config.json (what `policy train` writes: train.py's `train_one`),
+typed and bounded before `load_policy` builds anything (dataengine/models/typed_config.py).
+
+Bounds: every size a model takes (points, widths, channels, hidden units) and the rendered image
+(MAX_SIDE pixels a side), so that no run folder asks for more than MAX_PARAMETERS weights (counted
+on the meta device) or a render past 1024x1024; camera and task names are plain names (no `/`,
+`..`), each camera one the PyBullet scenes have.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import Field
+
+from dataengine.errors import InputError
+from dataengine.models.safetensors_header import TensorEntry, entries_of
+from dataengine.models.typed_config import Finite, SafeName, Strict, validate
+
+MAX_PARAMETERS = 500_000_000     # 2 GB in fp32; the paper-sized PointNet has under 10M
+MAX_SIDE = 1024
+Size = Annotated[int, Field(ge=1, le=4096)]
+
+
+class PolicySection(Strict):
+    """protocol.make_policy's config: the model, its preset, overrides (None: the preset's)."""
+    model: Literal["pointnet_id", "image_bc", "image_id"]
+    preset: Literal["tiny", "cpu", "paper"] = "cpu"
+    camera: SafeName | None = None
+    noise: float | None = Finite(None, ge=0, le=10)
+    points: int | None = Field(None, ge=1, le=65536)
+    refine_points: int | None = Field(None, ge=1, le=131072)
+    widths: list[Size] | None = Field(None, min_length=1, max_length=8)
+    channels: list[Size] | None = Field(None, min_length=1, max_length=8)
+    hidden: Size | None = None
+    features: Size | None = None
+    head: Literal["vote", "global"] | None = None
+    change: bool | None = None
+    proprio: bool | None = None
+    anchor: bool | None = None
+
+
+class CodecSection(Strict):
+    """actions.ActionCodec's fields."""
+    mean: tuple[float, float, float]
+    spread: tuple[Annotated[float, Finite(gt=0)], Annotated[float, Finite(gt=0)], Annotated[float, Finite(gt=0)]]
+    half_turn_twins: bool = False
+    yaw_ranges: dict[SafeName, tuple[float, float]] | None = None
+
+
+class TrainSection(Strict):
+    steps: int = Field(ge=0, le=10**9)
+    batch_size: int = Field(ge=1, le=1 << 20)
+    lr: float = Finite(gt=0)
+    pairs: int = Field(0, ge=0)
+    lead_frames: int = Field(0, ge=0)
+    toggle_lead_frames: int | None = Field(None, ge=0)
+    cross_executions: bool = False
+    episodes: int = Field(0, ge=0)
+
+
+class PolicyRunConfig(Strict):
+    policy: PolicySection
+    codec: CodecSection
+    cameras: list[SafeName] = Field(min_length=1, max_length=8)
+    height: int = Field(ge=1, le=MAX_SIDE)
+    width: int = Field(ge=1, le=MAX_SIDE)
+    tasks: list[SafeName] = Field(default_factory=list, max_length=1000)
+    data: Annotated[str, Field(max_length=1 << 16)] = ""
+    seed: int = Field(0, ge=0, lt=2**63)
+    train: TrainSection | None = None
+    train_seeds: list[Annotated[int, Field(ge=0, lt=2**63)]] = Field(default_factory=list, max_length=1_000_000)
+
+
+def parse_policy_config(config, where: Path | str) -> PolicyRunConfig:
+    rc = validate(PolicyRunConfig, config, str(where))
+    _check_cameras(rc, str(where))
+    return rc
+
+
+def _check_cameras(rc: PolicyRunConfig, where: str) -> None:
+    try:
+        from dataengine.sources.pybullet.cameras import CAMERA_NAMES
+    except ImportError:           # no PyBullet here: the names are plain names, nothing renders them
+        return
+    unknown = [c for c in [*rc.cameras, rc.policy.camera] if c is not None and c not in CAMERA_NAMES]
+    if unknown:
+        raise InputError(f"{where}: cameras: {unknown[0]!r} is not a camera of the PyBullet scenes "
+                         f"({', '.join(CAMERA_NAMES)})")
+
+
+def expected_tensors(policy: dict, where: Path | str) -> dict[str, TensorEntry]:
+    """The state dict of the model `policy` describes, from a build on the meta device."""
+    import torch
+
+    from .protocol import make_policy
+
+    try:
+        with torch.device("meta"):
+            state = make_policy(policy).state_dict()
+    except ValueError as exc:          # a combination the model refuses (its own message)
+        raise InputError(f"{where}: policy: {exc}") from None
+    count = sum(v.numel() for v in state.values())
+    if count > MAX_PARAMETERS:
+        raise InputError(f"{where}: policy describes {count:,} weights, more than the {MAX_PARAMETERS:,} allowed")
+    return entries_of(state)
