@@ -75,3 +75,17 @@ def test_float_npy_depth_is_in_depth_scale_units(tmp_path, scale, metres):
     assert proc.returncode == 0, proc.stderr
     depth = next(iter(open_dataset(tmp_path / "ds")))["depth"].numpy()
     assert np.allclose(depth, metres, atol=1e-4)
+
+
+def test_under_skip_the_bad_episode_is_skipped_counted_and_named(tmp_path):
+    inputs = _frames_with_depth(tmp_path, _with(np.nan))
+    good = write_frame_folder(inputs / "ep1", sliding_frames(T, height=H, width=W))
+    (good / "depth").mkdir()
+    for t in range(T):
+        np.save(good / "depth" / f"frame_{t}.npy", _plane_mm()[t])
+    proc = craft.run_cli("annotate", str(inputs), "--depth-folder", "depth", "--on-error", "skip",
+                         "--out", str(tmp_path / "ds"), *ARGS)
+    assert proc.returncode == 0 and "1 episodes, 1 failed episodes" in proc.stdout, proc.stdout
+    failures = craft.manifest(tmp_path / "ds")["failures"]
+    assert len(failures) == 1 and "ep0/depth/frame_1.npy (frame 1, frame_1.png)" in failures[0]["error"]
+    assert len(list(open_dataset(tmp_path / "ds"))) == 1
