@@ -17,18 +17,23 @@ from .schedule import SAMPLE_STEPS, sample_scheduler
 
 class PointESampler:
     def __init__(self, run: Path):
-        from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint
+        from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint, read_config
         from world_model.diffusion.text import MiniLMText
+
+        from .run_config import expected_tensors, parse_pointe_config
 
         ckpt = latest_checkpoint(run)
         if ckpt is None:
             raise InputError(f"{run}: no 4D Point-E checkpoint (train one first: benchmarks/table2.py or "
                              "world_model.pointe.train.train_pointe)")
-        tensors, config, _ = load_checkpoint(ckpt, ("model",))
+        config = read_config(ckpt)
         if "pointe" not in config:
             raise InputError(f"{ckpt}: not a 4D Point-E checkpoint (its config has no 'pointe' entry)")
+        rc = parse_pointe_config(config, ckpt / "config.json")       # checked before anything is built
         self.train_config = config["pointe"]
-        self.cfg = PointEConfig(**self.train_config["model"])
+        self.cfg = PointEConfig(**rc.pointe.model.model_dump())
+        expected = expected_tensors(self.cfg, ckpt / "config.json")
+        tensors, _, _ = load_checkpoint(ckpt, ("model",), {"model": expected})
         self.model = PointE4D(self.cfg)
         self.model.load_state_dict(tensors["model"])
         self.model.eval()

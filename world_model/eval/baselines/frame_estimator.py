@@ -142,21 +142,28 @@ class FrameEstimator:
     """A trained stand-in, loaded from its folder: `estimate(rgb, K)` as the post-hoc path calls it."""
 
     def __init__(self, folder: Path):
-        from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint
+        from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint, read_config
+        from dataengine.models.safetensors_header import entries_of
+
+        from .frame_estimator_config import parse_estimator_config
 
         ckpt = latest_checkpoint(folder)
         if ckpt is None:
             raise InputError(f"{folder}: no frame-estimator checkpoint (train_frame_estimator or "
                              "benchmarks/table2.py writes one)")
-        tensors, config, _ = load_checkpoint(ckpt, ("model",))
+        config = read_config(ckpt)
         if "frame_estimator" not in config:
             raise InputError(f"{ckpt}: not a frame-estimator checkpoint")
-        self.cfg = FrameEstimatorConfig(**config["frame_estimator"])
+        rc = parse_estimator_config(config, ckpt / "config.json")    # checked before anything is built
+        with torch.device("meta"):          # the tensors the header must hold, without allocating
+            expected = entries_of(FrameNet(rc.frame_estimator.channels).state_dict())
+        tensors, _, _ = load_checkpoint(ckpt, ("model",), {"model": expected})
+        self.cfg = FrameEstimatorConfig(**rc.frame_estimator.model_dump())
         self.net = FrameNet(self.cfg.channels)
         self.net.load_state_dict(tensors["model"])
         self.net.eval()
         self.identity = {"name": "frame_estimator (offline stand-in)", "checkpoint": str(ckpt),
-                         "parameters": config["parameters"]}
+                         "parameters": rc.parameters}
 
     @torch.no_grad()
     def estimate(self, rgb: np.ndarray, K: np.ndarray) -> dict:

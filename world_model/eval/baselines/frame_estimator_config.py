@@ -1,0 +1,31 @@
+"""A frame-estimator run's checkpoint config.json (frame_estimator.py's `train_frame_estimator`),
+typed and bounded before `FrameEstimator` builds anything (dataengine/models/typed_config.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field
+
+from dataengine.models.typed_config import Finite, Strict, validate
+
+
+class EstimatorSection(Strict):
+    clip_frames: int = Field(ge=1, le=10_000)
+    height: int = Field(ge=1, le=4096)
+    width: int = Field(ge=1, le=4096)
+    batch_size: int = Field(ge=1, le=1 << 20)
+    channels: int = Field(ge=1, le=512)          # 512: about 90M weights, 0.4 GB in fp32
+    lr: float = Finite(gt=0)
+    seed: int = Field(0, ge=0, lt=2**63)
+
+
+class FrameEstimatorRunConfig(Strict):
+    frame_estimator: EstimatorSection
+    data: str = Field("", max_length=1 << 16)
+    parameters: int = Field(0, ge=0)
+
+
+def parse_estimator_config(config, where: Path | str) -> FrameEstimatorRunConfig:
+    return validate(FrameEstimatorRunConfig, config, str(where))
+
