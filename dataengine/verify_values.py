@@ -33,10 +33,11 @@ def value_problems(dec: dict, where: str) -> list[str]:
 def depth_problem(depth: np.ndarray, kind: str) -> str | None:
     """What is wrong with a [T, H, W] depth clip of this kind, or None. Non-finite values are bad
     for every kind; negative ones for metric depth (0 marks an invalid pixel, by contract)."""
+    lo, hi = (float(depth.min()), float(depth.max())) if depth.size else (0.0, 0.0)
+    if (lo >= 0 if kind == "metric" else lo > -np.inf) and hi < np.inf:   # NaN fails both
+        return None                      # two reductions, no temporaries: the loader's fast path
     finite = np.isfinite(depth)
     bad = ~finite if kind != "metric" else ~finite | (depth < 0)
-    if not bad.any():
-        return None
     frame = int(np.flatnonzero(bad.reshape(len(bad), -1).any(axis=1))[0])
     what = "non-finite" if kind != "metric" else "non-finite or negative"
     return (f"has {int(bad.sum())} {what} values (first in frame {frame}); expected "
@@ -47,8 +48,9 @@ def normal_problem(normal: np.ndarray) -> str | None:
     """What is wrong with [T, H, W, 3] normals, or None: every vector is unit length or a zero
     ("no normal") vector, NaN included as bad."""
     sq = np.einsum("...i,...i->...", normal, normal)   # squared length, no [T,H,W,3] temporary
-    n = np.sqrt(sq)
-    bad = ~((n <= MIN_NORMAL) | (np.abs(n - 1) <= NORMAL_TOLERANCE))
+    # on squared lengths (no square root); NaN compares False everywhere, so it is bad
+    unit = (sq >= (1 - NORMAL_TOLERANCE) ** 2) & (sq <= (1 + NORMAL_TOLERANCE) ** 2)
+    bad = ~(unit | (sq <= MIN_NORMAL ** 2))
     if not bad.any():
         return None
     frame = int(np.flatnonzero(bad.reshape(len(bad), -1).any(axis=1))[0])
