@@ -92,6 +92,15 @@ def test_loader_refuses_exactly_the_samples_verify_calls_bad(hostile, change, ex
     assert proc.returncode == 1 and msg.split(": ", 1)[1].split(": ", 1)[1] in proc.stdout, proc.stdout
 
 
+def test_inspect_and_export_refuse_the_same_samples(hostile, tmp_path):
+    root, shard, key = hostile(_depth_npy(_set(np.inf)))
+    rec = craft.run_cli("inspect", str(root), "--keys", key, "--save", str(tmp_path / "x.rrd"))
+    mcap = craft.run_cli("export", str(root), "--to", "mcap", str(tmp_path / "x.mcap"))
+    for proc in (rec, mcap):
+        assert proc.returncode == 2 and shard.name in proc.stderr and "depth has 1 non-finite" in proc.stderr
+    assert not (tmp_path / "x.rrd").exists() and not (tmp_path / "x.mcap").exists()
+
+
 def test_depth_zero_where_invalid_loads_and_verifies(hostile):
     """The engine's own convention (0 = invalid metric depth) is no error for either reader."""
     root, _, key = hostile(_depth_npy(lambda d: d[:, :4].fill(0.0)))
