@@ -209,6 +209,18 @@ def test_recipe_within_each_limit_but_not_together_is_refused_up_front(tmp_path,
     assert proc.returncode == 2 and "GiB per episode" in proc.stderr and not out.exists()
 
 
+def test_over_budget_build_exits_2_under_a_memory_limit(tmp_path):
+    """The real CLI in a fresh process under RLIMIT_AS (2 GiB): refused before anything is allocated."""
+    from .test_recipes import cli
+
+    params = {"frames": 1000, "height": 2048, "width": 2048, "cameras": ["front", "left", "right", "overhead"]}
+    recipe = write_recipe(tmp_path / "big.yaml",
+                          tiny_recipe(sources=[{"name": "s", "type": "procedural", "episodes": 2, "params": params}]))
+    proc = cli("build", recipe, "--out", tmp_path / "out", bounded=True)
+    assert proc.returncode == 2 and "312.5 GiB per episode" in proc.stderr, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr and not (tmp_path / "out").exists()
+
+
 def test_flow_counts_in_the_episode_budget():
     params = {"frames": 200, "height": 1024, "width": 1024, "cameras": ["front"]}   # 3.9 GiB RGB-DN
     parse_recipe(tiny_recipe(sources=[{"name": "s", "type": "procedural", "episodes": 1, "params": params}]))
