@@ -9,21 +9,18 @@ CogVideoX-I2V base and the paper preset's sizes need stock diffusers only.
 
 from __future__ import annotations
 
-import importlib
 import json
-import subprocess
-import sys
 from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
+import release_source
 import torch
 
 from dataengine.errors import InputError
 from world_model.diffusion.model import RGBDNTransformer, get_preset
 from world_model.diffusion.released import load_released, save_released
 
-MIRROR = Path("/work/.mirror/CloudEngineHub+TesserAct/repo")
 C = 4          # latent channels per modality (16 in CogVideoX-5b-I2V)
 BASE = dict(num_attention_heads=2, attention_head_dim=16, in_channels=2 * C, out_channels=C, time_embed_dim=16,
             text_embed_dim=16, num_layers=2, sample_width=8, sample_height=8, sample_frames=9, patch_size=2,
@@ -32,29 +29,14 @@ BASE = dict(num_attention_heads=2, attention_head_dim=16, in_channels=2 * C, out
 
 @pytest.fixture(scope="module")
 def release(tmp_path_factory):
-    """The release's model module, loaded from the mirror. One shim for diffusers 0.43: its
-    embeddings.py calls torch.from_numpy on get_3d_sincos_pos_embed's result, which is a Tensor
-    since diffusers 0.32 (those positions are deleted before use, as the release does)."""
-    if not (MIRROR / "HEAD").exists():
+    """The release's model module, loaded from the mirror (release_source.py)."""
+    if not release_source.available():
         pytest.skip("the released TesserAct repository is not mirrored here")
-    pkg = tmp_path_factory.mktemp("release") / "release_tesseract"
-    pkg.mkdir()
-    for name in ("embeddings.py", "tesseract_model.py"):
-        src = subprocess.run(["git", "-C", str(MIRROR), "show", f"HEAD:tesseract/modules/{name}"],
-                             capture_output=True, text=True, check=True).stdout
-        (pkg / name).write_text(src)
-    (pkg / "__init__.py").write_text("")
-    sys.path.insert(0, str(pkg.parent))
+    tmp = tmp_path_factory.mktemp("release")
     try:
-        emb = importlib.import_module("release_tesseract.embeddings")
-        import diffusers.models.embeddings as stock
-
-        emb.get_3d_sincos_pos_embed = lambda *a, **k: stock.get_3d_sincos_pos_embed(*a, **k).numpy()
-        yield importlib.import_module("release_tesseract.tesseract_model")
+        yield release_source.load_release(tmp)["tesseract_model"]
     finally:
-        sys.path.remove(str(pkg.parent))
-        for name in [m for m in sys.modules if m.startswith("release_tesseract")]:
-            del sys.modules[name]
+        release_source.unload_release(tmp)
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +77,7 @@ def trained_folder(release, base_folder, tmp_path_factory):
 
 def release_inference_model(release, folder: Path):
     """The release's model as inference/inference_rgbdn_sft.py loads it (lines 66-75), in fp32."""
-    model = release.TesserActDepthNormal.from_pretrained_modify(str(folder)).float().eval()
+    model = release.TesserActDepthNormal.from_pretrained_modify(str(folder), torch_dtype=torch.float32).eval()
     model.config.in_channels += 4 * C
     del model.patch_embed.pos_embedding
     model.patch_embed.use_learned_positional_embeddings = False
