@@ -35,6 +35,7 @@ from . import batches
 from . import distributed as D
 from .codec import CogVideoXVAE, PixelUnshuffle
 from .curves import Curves
+from .keyframes import KeyframeClips, check_keyframe_count
 from .model import RGBDNTransformer, get_preset
 from .schedule import Schedule
 from .resume import restore_point
@@ -59,6 +60,7 @@ class TrainConfig:
     text_dropout: float = 0.1
     objective: str = "residual"
     modalities: tuple[str, ...] = ("rgb", "depth", "normal")   # ("rgb",): the RGB-only twin (Table 2)
+    keyframes: bool = False         # clips = the first frame + the keyframes fitted to `frames` (keyframes.py)
     precision: str = "fp32"         # "bf16": the forward under bf16 autocast (weights and optimizer fp32)
     grad_checkpointing: bool = False   # recompute the transformer blocks' activations in backward
     parallel: str = "ddp"           # under torchrun: "ddp" or "fsdp" (not part of the run's identity)
@@ -72,9 +74,11 @@ class TrainConfig:
 TRAIN_PRESETS = {
     "tiny": TrainConfig(),
     "small": TrainConfig(preset="small", frames=13, height=64, width=64, lr=2e-4),
+    # as released (train_i2v_depth_normal_sft.sh): no EMA (ema 0: the "ema" weights are the
+    # model's), no text dropout (its guidance's "without text" is the empty prompt's embedding)
     "paper": TrainConfig(preset="paper", frames=49, height=480, width=640, batch_size=1, lr=5e-5,
-                         warmup=200, objective="release", precision="bf16", grad_checkpointing=True,
-                         parallel="fsdp", checkpoint_every=1000),
+                         warmup=200, ema=0.0, text_dropout=0.0, objective="release", precision="bf16",
+                         grad_checkpointing=True, parallel="fsdp", checkpoint_every=1000),
 }
 
 
@@ -85,7 +89,8 @@ class NonFiniteError(InputError):
 
 def run_identity(cfg: TrainConfig) -> dict:
     """The configuration a resumed run must match (how it is parallelised does not change it)."""
-    return {k: v for k, v in asdict(cfg).items() if k != "parallel"}
+    # keyframes=False is left out: runs from before the option resume as they were
+    return {k: v for k, v in asdict(cfg).items() if k != "parallel" and not (k == "keyframes" and not v)}
 
 
 class Trainer:
@@ -137,13 +142,15 @@ class Trainer:
         # rank 0 of 1 on every rank: each rank reads the global batch and trains on its slice, so a
         # run's samples, noise and losses do not depend on the number of ranks.
         default = (self.cfg.height, self.cfg.width, self.cfg.frames)
+        # keyframe clips: the stored keyframes, fitted to the frame count afterwards (keyframes.py)
         members = [open_dataset(p, split="train", modalities=list(self.cfg.modalities),
-                                num_frames=(s or default)[2], resize=tuple((s or default)[:2]),
+                                num_frames=None if self.cfg.keyframes else (s or default)[2],
+                                keyframes_only=self.cfg.keyframes, resize=tuple((s or default)[:2]),
                                 shuffle=True, seed=self.cfg.seed, rank=0, world_size=1)
                    for p, s in zip(paths, sizes)]
-        if len(members) == 1:
-            return members[0]
-        return open_mixture(members, self.weights or [1.0] * len(members), seed=self.cfg.seed)
+        ds = members[0] if len(members) == 1 else open_mixture(members, self.weights or [1.0] * len(members),
+                                                               seed=self.cfg.seed)
+        return KeyframeClips(ds, self.cfg.frames) if self.cfg.keyframes else ds
 
     def batches(self):
         """Collated batches (of one clip shape) forever, resuming at the saved position."""
@@ -350,6 +357,8 @@ def _checkpoint(trainer: Trainer, log, curves, batch: dict) -> None:
 
 def _check_config(cfg: TrainConfig) -> None:
     batches.check_modalities(cfg.modalities)
+    if cfg.keyframes:
+        check_keyframe_count(cfg.frames, "keyframes: frames")
     if cfg.precision not in PRECISIONS:
         raise InputError(f"precision must be one of {', '.join(PRECISIONS)}, got {cfg.precision!r}")
     if cfg.parallel not in D.PARALLEL:
