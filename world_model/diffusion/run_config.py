@@ -71,6 +71,7 @@ class TrainSection(Strict):
     text_dropout: float = Finite(ge=0, le=1)
     objective: Literal["paper", "release", "residual"]
     modalities: list[Modality] = Field(["rgb", "depth", "normal"], min_length=1, max_length=3)
+    keyframes: bool = False
     precision: Literal["fp32", "bf16"] = "fp32"
     grad_checkpointing: bool = False
     parallel: Literal["ddp", "fsdp"] = "ddp"

@@ -37,6 +37,10 @@ def add_arguments(p) -> None:
     p.add_argument("--modalities", nargs="+", choices=batches.MODALITIES,
                    help="what the model learns (default all three; `rgb`: the RGB-only twin that Table 2's "
                    "post-hoc estimation baseline uses)")
+    p.add_argument("--keyframes", type=int, nargs="?", const=13, metavar="N",
+                   help="a keyframe world model: each clip is the episode's first frame plus its keyframes, "
+                   "fitted to N frames (default 13, the paper's maximum; longer episodes evenly subsampled "
+                   "keeping the first and last, shorter ones end on their last keyframe repeated)")
     p.add_argument("--device", default="auto", help="auto (CUDA when torch sees one; cuda:LOCAL_RANK under "
                    "torchrun), cpu, cuda, cuda:1 (not part of the run's identity: resume anywhere)")
     p.add_argument("--parallel", choices=PARALLEL, help="under torchrun: ddp (default) or fsdp (sharded "
@@ -54,6 +58,12 @@ def run(args) -> int:
                                    ("t5", args.t5), ("parallel", args.parallel),
                                    ("modalities", args.modalities and batches.check_modalities(args.modalities)))
                  if v is not None}
+    if args.keyframes is not None:       # the clip length is the fitted keyframe count
+        from .keyframes import check_keyframe_count
+
+        overrides.update(keyframes=True, frames=check_keyframe_count(args.keyframes))
+        if args.sizes:
+            raise InputError("--sizes with --keyframes: keyframe clips take the preset's size and N frames")
     if overrides.get("batch_size", 1) < 1:
         raise InputError(f"--batch-size must be at least 1, got {args.batch_size}")
     data = args.data[0] if len(args.data) == 1 else args.data

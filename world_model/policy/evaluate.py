@@ -4,23 +4,30 @@ For each task and episode an evaluation seed is drawn that no training episode u
 against the run folders' recorded seeds); the expert is run for it once (oracle.py) and every
 policy, plus the replay of the expert's own keyframe actions, acts in a fresh `reset` of that
 scene. The inverse dynamics models get the oracle's future keyframes (ground truth, not the world
-model's predictions): the output says so.
+model's predictions; their rows say "oracle"), and, given keyframe world models (`planners`,
+planner.py), also the world model's predicted keyframes: one more row per inverse dynamics policy
+and world model it can act on (pointnet_id needs predicted depth), named `4dwm` (an RGB-DN world
+model + pointnet_id) and `unipi` (an RGB-only one + image_id) as the paper's Table 4 does. A
+planned row's rollout gets the oracle with its states withheld (only the scene seed and the
+instruction remain); after the rollout its plan is scored against the oracle's keyframes
+(attribution.py).
 """
 
 from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from dataengine.errors import InputError
 
+from .attribution import plan_errors
 from .oracle import record_expert
 from .recordings import save_rrd, save_video
-from .rollout import rollout
+from .rollout import Planned, rollout
 from .table4 import task_entry
 
 EVAL_SEED_BASE = 900_000_000      # evaluation scenes: far from the small seeds tests and recipes use
@@ -37,57 +44,113 @@ class EvalConfig:
     videos: Path | None = None
     rrd: Path | None = None
     progress: bool = True
+    replan: bool = False          # planned rows: a new plan from every observation (beyond the paper)
 
 
 @dataclass
 class Results:
     rows: dict[str, dict] = field(default_factory=dict)    # row name -> {"tasks": {task: entry}}
     seeds: dict[str, list[int]] = field(default_factory=dict)
+    # planned row -> task -> per episode, the first plan's errors against the oracle (attribution.py)
+    attribution: dict[str, dict[str, list[dict]]] = field(default_factory=dict)
+    world_models: dict[str, dict] = field(default_factory=dict)    # planned row -> its planner's description
+
+
+@dataclass
+class Row:
+    name: str
+    policy: object | None            # None: the keyframe replay
+    planner: object | None = None    # None: oracle futures (or none, Image-BC)
 
 
 def row_name(policy) -> str:
     return f"{policy.name} (oracle keyframes)" if policy.needs_future else policy.name
 
 
-def evaluate(policies: list, cfg: EvalConfig) -> Results:
-    """`policies`: LoadedPolicy or PerTaskPolicy (per_task.py) each; one table row per policy."""
+def planned_row_name(policy, planner, replan: bool = False) -> str:
+    """`4dwm` (RGB-DN keyframes + pointnet_id), `unipi` (RGB-only keyframes + image_id); any other
+    pairing names its policy and the world model's modalities."""
+    base = policy.name.split("/")[0]
+    if base == "pointnet_id" and planner.has_depth:
+        name = "4dwm" if policy.name == "pointnet_id" else f"4dwm ({policy.name})"
+    elif base == "image_id" and not planner.has_depth:
+        name = "unipi" if policy.name == "image_id" else f"unipi ({policy.name})"
+    else:
+        name = f"{policy.name} ({'+'.join(planner.modalities)} world-model keyframes)"
+    return name + (" /replan" if replan else "")
+
+
+def table_rows(policies: list, planners: list, replan: bool = False) -> list[Row]:
+    """The replay, every policy with oracle futures, then every inverse dynamics policy with every
+    world model it can act on (pointnet_id reads clouds: only a world model that predicts depth)."""
+    rows = [Row(REPLAY, None)] + [Row(row_name(p), p) for p in policies]
+    for planner in planners:
+        pairs = [p for p in policies if p.needs_future and (planner.has_depth or not p.name.startswith("pointnet_id"))]
+        if not pairs:
+            raise InputError(f"--world-model {planner.run}: no inverse dynamics policy to act on its keyframes "
+                             f"(it predicts {', '.join(planner.modalities)}; pointnet_id needs depth, image_id "
+                             "takes either)")
+        rows += [Row(planned_row_name(p, planner, replan), p, planner) for p in pairs]
+    return rows
+
+
+def evaluate(policies: list, cfg: EvalConfig, planners: list | None = None) -> Results:
+    """`policies`: LoadedPolicy or PerTaskPolicy (per_task.py) each; one table row per policy, and
+    one per (inverse dynamics policy, world model) pairing of `planners` (table_rows)."""
     import gymnasium as gym
 
     import dataengine.envs  # noqa: F401  (registers the ids)
 
     view = _common_view(policies)
-    _check_rows(policies, cfg.tasks)
+    rows = table_rows(policies, planners or [], cfg.replan)
+    _check_rows(policies, cfg.tasks, [r.name for r in rows])
     used = set().union(*[set(p.config.get("train_seeds", [])) for p in policies])
-    res = Results(rows={REPLAY: {"tasks": {}}, **{row_name(p): {"tasks": {}} for p in policies}})
+    res = Results(rows={r.name: {"tasks": {}} for r in rows})
+    res.world_models = {r.name: r.planner.describe() for r in rows if r.planner is not None}
     total, done, start = len(cfg.tasks) * cfg.episodes, 0, time.perf_counter()
     for task in cfg.tasks:
         env = gym.make(f"dataengine/{task}-v0", cameras=tuple(view["cameras"]), height=view["height"],
                        width=view["width"], control="keyframe", max_steps=1000)
-        wins: dict[str, list[bool]] = {name: [] for name in res.rows}
+        wins: dict[str, list[bool]] = {r.name: [] for r in rows}
+        seconds: dict[str, float] = {r.name: 0.0 for r in rows}
         res.seeds[task] = []
         for e, oracle in enumerate(_oracles(task, cfg, view, used)):
             res.seeds[task].append(oracle.attempt_seed)
-            for name, policy in [(REPLAY, None)] + [(row_name(p), p.for_task(task)) for p in policies]:
-                rng = np.random.default_rng([cfg.seed, e])
-                keep = cfg.videos is not None or cfg.rrd is not None
-                r = rollout(env, oracle, policy, rng, keep_frames=keep)
-                wins[name].append(r.success)
-                _save(cfg, name, task, e, r)
+            for row in rows:
+                t0 = time.perf_counter()
+                r = _episode(env, oracle, row, task, e, cfg)
+                seconds[row.name] += time.perf_counter() - t0
+                wins[row.name].append(r.success)
+                if row.planner is not None:
+                    res.attribution.setdefault(row.name, {}).setdefault(task, []).append(
+                        {"seed": oracle.attempt_seed, "success": r.success, "actions": r.actions,
+                         **plan_errors(r.plans[0], oracle.states, row.planner.frames)})
+                _save(cfg, row.name, task, e, r)
             done += 1
             if cfg.progress:
                 _progress(done, total, start, task, wins)
         env.close()
         for name in res.rows:
-            res.rows[name]["tasks"][task] = task_entry(wins[name])
+            res.rows[name]["tasks"][task] = task_entry(wins[name], seconds[name])
     if cfg.progress:
         print(file=sys.stderr)
     return res
 
 
-def _check_rows(policies: list, tasks: list[str]) -> None:
+def _episode(env, oracle, row: Row, task: str, e: int, cfg: EvalConfig):
+    """One row's rollout of one scene; a planned row's sees the oracle without its states."""
+    policy = row.policy.for_task(task) if row.policy is not None else None
+    rng = np.random.default_rng([cfg.seed, e])
+    keep = cfg.videos is not None or cfg.rrd is not None
+    if row.planner is None:
+        return rollout(env, oracle, policy, rng, keep_frames=keep)
+    futures = Planned(row.planner, seed=(cfg.seed * 100_000 + e) * 1_000, replan=cfg.replan)
+    return rollout(env, replace(oracle, states=[]), policy, rng, keep_frames=keep, futures=futures)
+
+
+def _check_rows(policies: list, tasks: list[str], names: list[str]) -> None:
     """Before any episode: one row per policy (two runs of the same name would share one), and a
     model for every task (a per-task run may lack one)."""
-    names = [row_name(p) for p in policies]
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise InputError(f"the runs give the same table row {twice} (the same model and options twice); "
@@ -122,9 +185,10 @@ def _oracles(task: str, cfg: EvalConfig, view: dict, used: set[int]):
 
 
 def _save(cfg: EvalConfig, name: str, task: str, e: int, r) -> None:
-    stem = f"{name.split(' ')[0].replace('/', '-')}_{task}_{e:03d}"
+    stem = f"{name.split(' ')[0].replace('/', '-')}_{task}_{e:03d}" + ("_replan" if name.endswith("/replan") else "")
     if cfg.videos is not None:
-        save_video(cfg.videos / f"{stem}.mp4", r.frames, fps=2.0)      # one frame per keyframe
+        frames = _beside_plan(r.frames, r.plans[0]) if r.plans else r.frames
+        save_video(cfg.videos / f"{stem}.mp4", frames, fps=2.0)      # one frame per keyframe
     if cfg.rrd is not None:
         save_rrd(cfg.rrd / f"{stem}.rrd", r.frames, f"{name} {task} episode {e}", r.success)
 
@@ -134,3 +198,10 @@ def _progress(done: int, total: int, start: float, task: str, wins: dict) -> Non
     now = "  ".join(f"{k.split(' ')[0]} {sum(v)}/{len(v)}" for k, v in wins.items())
     print(f"\r[{done}/{total}] {rate * 60:.1f} episodes/min  ETA {(total - done) / max(rate, 1e-9):.0f} s  "
           f"{task}: {now}", end="", file=sys.stderr, flush=True)
+
+
+def _beside_plan(executed: list[np.ndarray], plan: list) -> list[np.ndarray]:
+    """Each executed frame (after reset, after each action) beside the keyframe the first plan
+    predicted for that moment (the first camera; after reset: the observation itself)."""
+    predicted = [executed[0]] + [next(iter(s.views.values())).rgb for s in plan]
+    return [np.concatenate([f, predicted[min(i, len(predicted) - 1)]], axis=1) for i, f in enumerate(executed)]

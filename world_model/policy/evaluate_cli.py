@@ -2,7 +2,10 @@
 [--videos DIR | --rrd DIR]`: closed-loop success per task (95 % Wilson intervals) in the Gymnasium
 environments on seeds no training episode used, beside the replay of the expert's keyframe actions,
 printed in the paper's Table 4 layout. The inverse dynamics models are fed oracle future keyframes
-(evaluate.py). Each `--ensemble` group of runs is one more policy, their outputs averaged (ensemble.py)."""
+(evaluate.py). Each `--ensemble` group of runs is one more policy, their outputs averaged (ensemble.py).
+`--world-model WM_RUN [WM_RUN ...]` (keyframe world models, `world-model train DATA --keyframes`) adds
+the planned rows (`4dwm`, `unipi`): the future keyframes predicted by the world model once after
+reset, or after every action with `--replan` (planner.py), never the oracle's."""
 
 from __future__ import annotations
 
@@ -12,6 +15,7 @@ from pathlib import Path
 
 from dataengine.errors import InputError
 from dataengine.shards import atomic_write_bytes
+from world_model.arg_bounds import MAX_STEPS, int_in
 
 from .evaluate import ORACLE_NOTE, EvalConfig, evaluate
 from .per_task import load_run
@@ -30,6 +34,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", type=Path, default=None, help="write the results here")
     p.add_argument("--videos", type=Path, default=None, help="an mp4 per rollout in this folder")
     p.add_argument("--rrd", type=Path, default=None, help="a rerun recording per rollout in this folder")
+    p.add_argument("--world-model", nargs="+", type=Path, default=[], metavar="WM_RUN",
+                   help="keyframe world-model run(s) (world-model train DATA --keyframes): one more row per "
+                        "inverse dynamics policy each can drive, its future keyframes predicted, not the oracle's")
+    p.add_argument("--replan", action="store_true",
+                   help="with --world-model: predict the keyframes again after every action (the paper "
+                        "predicts once after reset)")
+    p.add_argument("--wm-steps", type=int_in(1, MAX_STEPS), default=None, metavar="N",
+                   help="with --world-model: sampling steps (default the run's schedule's, 50)")
+    p.add_argument("--wm-no-guidance", action="store_true",
+                   help="with --world-model: one pass per sampling step (s_text = s_image = 1)")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -52,6 +66,25 @@ def _ensemble(members: list):
     return EnsemblePolicy(members)
 
 
+PLANNED_NOTE = ("future keyframes predicted by the keyframe world model from the current observation "
+                "(once after reset, or after every action with --replan), depth mapped to metres on the "
+                "observed depth; never the oracle's")
+
+
+def _planners(args) -> list:
+    """The --world-model runs as planners (checked before any episode); --replan/--wm-* need them."""
+    if not args.world_model:
+        if args.replan or args.wm_steps is not None or args.wm_no_guidance:
+            raise InputError("--replan, --wm-steps and --wm-no-guidance go with --world-model WM_RUN")
+        return []
+    from world_model.diffusion.sample import Guidance
+
+    from .planner import load_planner
+
+    guidance = Guidance(1.0, 1.0) if args.wm_no_guidance else Guidance()
+    return [load_planner(r, args.wm_steps, guidance) for r in args.world_model]
+
+
 def run(args) -> int:
     if args.episodes < 1:
         raise InputError(f"--episodes must be at least 1, got {args.episodes}")
@@ -68,15 +101,20 @@ def run(args) -> int:
     policies = [load_run(r, embed) for r in args.runs]
     policies += [_ensemble([load_run(r, embed) for r in group]) for group in args.ensemble]
     tasks = _tasks(args, policies)
+    planners = _planners(args)
     res = evaluate(policies, EvalConfig(tasks, args.episodes, args.seed, args.videos, args.rrd,
-                                        progress=not args.quiet))
+                                        progress=not args.quiet, replan=args.replan), planners)
     print(format_table(res.rows, tasks))
-    print(f"({args.episodes} episodes per task; {ORACLE_NOTE})")
+    print(f"({args.episodes} episodes per task; rows marked oracle: {ORACLE_NOTE}"
+          + (f"; {', '.join(res.world_models)}: {PLANNED_NOTE}" if res.world_models else "") + ")")
     if args.json is not None:
         doc = {"policies": res.rows, "future_keyframes": ORACLE_NOTE, "episodes": args.episodes,
                "runs": {**{str(r): p.name for r, p in zip(args.runs, policies)},
                         **{",".join(map(str, g)): p.name for g, p in zip(args.ensemble, policies[len(args.runs):])}},
                "eval_seeds": res.seeds}
+        if res.world_models:
+            doc.update(planned_keyframes=PLANNED_NOTE, replan=args.replan, world_models=res.world_models,
+                       attribution=res.attribution)
         args.json.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(args.json, json.dumps(doc, indent=1).encode())
     return 0

@@ -27,13 +27,18 @@ def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     return (max(0.0, centre - half), min(1.0, centre + half))
 
 
-def task_entry(successes: list[bool]) -> dict:
+def task_entry(successes: list[bool], seconds: float | None = None) -> dict:
+    """`seconds`: the rows' rollouts' wall time in all (world-model sampling included), reported
+    per episode."""
     n, k = len(successes), int(sum(successes))
     lo, hi = wilson(k, n)
     # per_episode in evaluation order (the seeds are the JSON's eval_seeds): which scenes failed, for
     # stepping through them and for comparing two runs episode by episode
-    return {"success_rate": k / n if n else 0.0, "episodes": n, "successes": k, "ci95": [lo, hi],
-            "per_episode": [bool(s) for s in successes]}
+    entry = {"success_rate": k / n if n else 0.0, "episodes": n, "successes": k, "ci95": [lo, hi],
+             "per_episode": [bool(s) for s in successes]}
+    if seconds is not None and n:
+        entry["seconds_per_episode"] = round(seconds / n, 3)
+    return entry
 
 
 def format_table(rows: dict[str, dict], tasks: list[str]) -> str:
