@@ -3,8 +3,8 @@
 Stages, in this fixed order, per worker:
   1. shard list   (folder / manifest / URLs / brace pattern; split filter; per-epoch shard shuffle)
   2. partition    (this rank's and worker's share: exact-once, balanced within one sample)
-  3. read         (stream tar members; bounded sizes; no unpickling)
-  4. decode       (only the asked-for modalities)
+  3. read         (stream tar members; bounded sizes; no unpickling; a sample key stored twice refused)
+  4. decode       (only the asked-for modalities; the value checks `verify` makes: verify_values.py)
   5. frames       (whole clip, N evenly spaced, keyframes, or a strided window)
   6. resize/crop  (intrinsics adjusted)
   7. shuffle      (buffer, deterministic per (seed, epoch, rank, worker))
