@@ -3,7 +3,8 @@ sample verify calls bad is never delivered by the loader (and the other way roun
 
 Decoding (dataengine/format.py) already fixes every array's shape from the checked metadata; what
 it cannot see are the values: a float32 depth member holding inf or NaN, metric depth below zero
-(a quantised PNG with a hostile negative offset), normals that are not unit vectors. The engine's
+(a quantised PNG with a hostile negative offset), normals that are not unit vectors, float32 flow
+holding inf or NaN. The engine's
 own writers never store those: invalid depth is 0 (metric) and invalid normals are zero vectors.
 """
 
@@ -27,7 +28,16 @@ def value_problems(dec: dict, where: str) -> list[str]:
         problem = normal_problem(dec["normal"])
         if problem:
             problems.append(f"{where}: normals {problem}")
+    for name in ("flow", "flow_backward"):   # float32 .npy flow can hold what 16-bit PNGs cannot
+        if name in dec and not _finite(dec[name]):
+            bad = ~np.isfinite(dec[name])
+            frame = int(np.flatnonzero(bad.reshape(len(bad), -1).any(axis=1))[0])
+            problems.append(f"{where}: {name} has {int(bad.sum())} non-finite values (first in frame {frame})")
     return problems
+
+
+def _finite(arr: np.ndarray) -> bool:
+    return arr.size == 0 or bool(np.isfinite(arr.min()) and np.isfinite(arr.max()))
 
 
 def depth_problem(depth: np.ndarray, kind: str) -> str | None:

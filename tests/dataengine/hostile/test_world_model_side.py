@@ -54,6 +54,16 @@ def _normals_all_q0(key, members):
     return key, {**members, "normal.png": codecs.encode_png(np.zeros((T, H, W, 3), np.uint16))}
 
 
+def _flow_npy_with_nan(key, members):
+    """A float32 forward-flow member (as stored when flow does not fit 16-bit PNGs) with a NaN."""
+    meta = json.loads(members["meta.json"])
+    T, H, W = meta["num_frames"], meta["height"], meta["width"]
+    flow = np.zeros((T, H, W, 2), np.float32)
+    flow[2, 0, 0, 1] = np.nan
+    meta["members"]["flow"] = "flow.npy"
+    return key, {**members, "flow.npy": codecs.encode_npy(flow), "meta.json": json.dumps(meta).encode()}
+
+
 VALUE_CASES = [
     ("depth-plus-inf", _depth_npy(_set(np.inf)), "depth has 1 non-finite or negative values (first in frame 1)"),
     ("depth-minus-inf", _depth_npy(_set(-np.inf)), "depth has 1 non-finite"),
@@ -62,6 +72,7 @@ VALUE_CASES = [
     ("depth-all-inf", _depth_npy(lambda d: d.fill(np.inf)), "non-finite or negative values (first in frame 0)"),
     ("depth-png-negative-offset", _negative_offset, "non-finite or negative"),
     ("normals-not-unit", _normals_all_q0, "normals has"),
+    ("flow-nan", _flow_npy_with_nan, "flow has 1 non-finite values (first in frame 2)"),
 ]
 
 
