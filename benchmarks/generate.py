@@ -212,6 +212,9 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-success", action="store_true")
     ap.add_argument("--skip-throughput", action="store_true")
     a = ap.parse_args(argv)
+    from world_model.outputs_guard import exit_on_bad_json_output
+
+    exit_on_bad_json_output(a.json_path)   # before the work: never replaces a dataset's or run's file
     report: dict = {}
     if not a.skip_success:
         report["tasks"] = success_rates(a.seeds, a.jobs, a.tasks)

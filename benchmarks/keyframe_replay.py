@@ -186,6 +186,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path)
     ap.add_argument("--baseline-seeds", type=int, help="seeds of the baseline (the first N; default all, 0 none)")
     args = ap.parse_args(argv)
+    from world_model.outputs_guard import exit_on_bad_json_output
+
+    exit_on_bad_json_output(args.json)   # before the work: never replaces a dataset's or run's file
     baseline_seeds = args.seeds if args.baseline_seeds is None else min(args.baseline_seeds, args.seeds)
     t0 = time.time()
 

@@ -200,6 +200,9 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2, help="processes for the parallel pass over the "
                                                         "nine (0 = skip it)")
     args = ap.parse_args(argv)
+    from world_model.outputs_guard import exit_on_bad_json_output
+
+    exit_on_bad_json_output(args.json)   # before the work: never replaces a dataset's or run's file
     solver = {"backend": "torch", "device": args.device} if args.device else {}
     ours = run_objects(args.k, **solver)
     base = None if args.no_baseline else run_objects(args.k, **BASELINE)

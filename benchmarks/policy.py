@@ -118,6 +118,9 @@ def main(argv=None) -> int:
     ap.add_argument("--work", type=Path, default=None, help="keep demos and runs here (default: a temp folder)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
+    from world_model.outputs_guard import exit_on_bad_json_output
+
+    exit_on_bad_json_output(args.json)   # before the work: never replaces a dataset's or run's file
     if args.jobs < 1 or args.executions < 1:
         ap.error(f"--jobs and --executions must be >= 1, got {args.jobs} and {args.executions}")
     if args.ensemble and ("pointnet_id" not in args.models or args.ensemble < 2):

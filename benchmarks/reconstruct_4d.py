@@ -120,6 +120,9 @@ def main(argv=None) -> int:
     ap.add_argument("--solver", default="default", choices=sorted(SOLVERS),
                     help="reconstruct_clip's default settings, or the paper's (init from the given depth, tol 1e-4)")
     args = ap.parse_args(argv)
+    from world_model.outputs_guard import exit_on_bad_json_output
+
+    exit_on_bad_json_output(args.json)   # before the work: never replaces a dataset's or run's file
     res = ablation(args.size, args.frames, args.clips, args.preset, args.corruption, args.scene, args.solver)
     keys = list(next(iter(res.values())))
     print(f"{'variant':16s} " + " ".join(f"{k:>16s}" for k in keys))

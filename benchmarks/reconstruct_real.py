@@ -213,6 +213,9 @@ def main(argv=None) -> int:
     ap.add_argument("--full-clip", action="store_true", help="also one whole clip at the first size")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
+    from world_model.outputs_guard import exit_on_bad_json_output
+
+    exit_on_bad_json_output(args.json)   # before the work: never replaces a dataset's or run's file
     sizes = [tuple(int(x) for x in s.split("x")) for s in args.sizes]
     out = {"rows": [], "synthetic": [], "full_clip": None, "variants": {k: str(v) for k, v in VARIANTS.items()}}
     print("| " + " | ".join(COLS) + " |\n|" + "---|" * len(COLS))

@@ -141,6 +141,9 @@ def main() -> int:
     ap.add_argument("--skip-quality", action="store_true", help="step timing only (e.g. on a GPU machine)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
+    from world_model.outputs_guard import exit_on_bad_json_output
+
+    exit_on_bad_json_output(args.json)   # before the work: never replaces a dataset's or run's file
     timing = [step_timing(p, device=args.device) for p in args.presets]
     print("| preset | params (M) | batch x frames x size | device, precision | step (s) | clips/s | "
           "peak RSS (GB) | peak GPU (GB) |")

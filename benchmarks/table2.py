@@ -104,6 +104,9 @@ def main() -> int:
                     "machine two spinning threads per process ran a tiny step 13x slower than one)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
+    from world_model.outputs_guard import exit_on_bad_json_output
+
+    exit_on_bad_json_output(args.json)   # before the work: never replaces a dataset's or run's file
     import torch
 
     torch.set_num_threads(args.threads)

@@ -71,8 +71,8 @@ def check_file_output(path: Path, option: str) -> bool:
         raise InputError(f"{option} {path}: is a folder; expected a file name")
     if not path.exists() and not path.is_symlink():
         return False
-    owner = _owning_folder(path)
-    if owner is not None and (path.name in OWN_FILES or owner[0] != path.resolve().parent):
+    owner, real = _owning_folder(path), path.resolve()     # a link is judged by what it points to
+    if owner is not None and (real.name in OWN_FILES or owner[0] != real.parent):
         raise InputError(f"{option} {path}: exists and belongs to {owner[1]} ({owner[0]}); "
                          "write the results outside it")
     return True
@@ -122,3 +122,17 @@ def check_owned_folder(path: Path, option: str, inputs=()) -> None:
         src = Path(given).resolve()
         if src == out or out in src.parents:
             raise InputError(f"{option} {path}: holds the input {given}; choose a folder outside it")
+
+
+def exit_on_bad_json_output(path, option: str = "--json") -> None:
+    """For scripts without the CLIs' error handling (benchmarks/): check_json_output's error as
+    an `error:` line and exit status 2. None (no --json) passes."""
+    import sys
+
+    if path is None or path == "":
+        return
+    try:
+        check_json_output(Path(path), option)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None

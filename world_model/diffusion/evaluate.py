@@ -29,10 +29,11 @@ MOVING_DEPTH_M = 0.01
 
 
 def predict(model, schedule, codec, text_encoder, item: dict, seed: int = 0, steps: int | None = None,
-            guidance: Guidance = Guidance(), modalities=batches.MODALITIES) -> dict[str, np.ndarray]:
+            guidance: Guidance = Guidance(), modalities=batches.MODALITIES, where: str = "") -> dict[str, np.ndarray]:
     """The model's RGB, relative depth and normals [T, H, W(, C)] for a loader item's clip.
     `modalities`: what the run learnt (its train config's); an RGB-only run's depth and normals
-    are not returned and its conditioning holds RGB only."""
+    are not returned and its conditioning holds RGB only. The clip and the sampled video are
+    checked (clip_checks.py, output_checks.py); `where` (the run) starts the error messages."""
     check_finite(item)
     key = item.get("key")
     words = [check_text(str(item[f]), f"clip {key!r}: {f}") for f in ("instruction", "embodiment")]
@@ -41,7 +42,7 @@ def predict(model, schedule, codec, text_encoder, item: dict, seed: int = 0, ste
     z = sample(model, schedule, b.cond[:, :1], item["rgb"].shape[0], text, seed=seed, steps=steps,
                guidance=guidance)
     video = batches.decode(codec, z)
-    check_sampled(video[:, :, :3], item["rgb"][:1], f"clip {key!r}, seed {seed}")
+    check_sampled(video[:, :, :3], item["rgb"][:1], f"{where + ': ' if where else ''}clip {key!r}, seed {seed}")
     arrays = _arrays(video)
     return {m: arrays[m] for m in batches.check_modalities(modalities)}
 

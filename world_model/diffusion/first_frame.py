@@ -48,18 +48,10 @@ def read_first_frame(image: Path, depth: Path | None = None, normal: Path | None
 
 
 def _depth(path: Path, scale: float) -> np.ndarray:
+    """Metres; NaN, inf, negative values and float32 overflow are refused by annotate's own
+    conversion (given_geometry.depth_values), with the row and column named."""
     where = f"--depth {path}"
-    arr = G.read_array(path, where, 1)
-    if np.issubdtype(arr.dtype, np.floating):
-        bad = int((~np.isfinite(arr)).sum())
-        if bad:
-            raise InputError(f"{where}: {bad} NaN or inf values; expected finite depth (0 = invalid)")
-    if (arr < 0).any():
-        raise InputError(f"{where}: {int((arr < 0).sum())} negative values; expected depth >= 0 (0 = invalid)")
-    metres = G.depth_values(arr, "metric", scale, False, None, where)
-    if not np.isfinite(metres).all():
-        raise InputError(f"{where}: values x --depth-scale {scale:g} overflow float32")
-    return metres
+    return G.depth_values(G.read_array(path, where, 1), "metric", scale, False, None, where)
 
 
 def frame_item(frame: dict[str, np.ndarray], size: tuple[int, int], key: str) -> dict:

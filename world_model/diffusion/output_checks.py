@@ -19,7 +19,7 @@ def check_sampled(video: torch.Tensor, first: torch.Tensor, where: str) -> None:
     if not bool(finite.all()):
         bad = int((~finite).sum())
         raise InputError(f"{where}: the sampled video has {bad} non-finite values of {video.numel()} "
-                         "(NaN or inf weights in the checkpoint?); nothing written")
+                         "(weights that overflow, or NaN/inf in the checkpoint?); nothing written")
     if _constant(video) and not _constant(first):
         raise InputError(f"{where}: the sampled video is one constant value ({float(video.flatten()[0]):.4g}) "
                          "from a first frame that is not: degenerate weights?; nothing written")

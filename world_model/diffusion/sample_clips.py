@@ -43,7 +43,7 @@ def sample_clips(run: Path, data: str, out: Path, keys=None, samples: int | None
             continue
         for seed in seeds:
             pred = predict(model, schedule, codec, text, item, seed=seed, steps=steps, guidance=guidance,
-                           modalities=run_modalities(cfg))
+                           modalities=run_modalities(cfg), where=f"{run} ({ckpt.name})")
             episodes.append(_episode(item, pred, seed))
         if samples is not None and len(episodes) >= samples * len(seeds):
             break

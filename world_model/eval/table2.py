@@ -291,7 +291,8 @@ def evaluate_table2(run: Path, data: str, split: str | None = "val", samples_per
         extra.rgb_only.check_size((cfg["frames"], cfg["height"], cfg["width"]))
     ds = open_dataset(data, split=split, modalities=["rgb", "depth", "normal"], num_frames=cfg["frames"],
                       resize=(cfg["height"], cfg["width"]), with_meta=True)
-    predict_model = lambda item, seed: predict(model, schedule, codec, text, item, seed=seed, steps=steps)  # noqa: E731
+    predict_model = lambda item, seed: predict(model, schedule, codec, text, item, seed=seed, steps=steps,  # noqa: E731
+                                               where=f"{run} ({ckpt.name})")
     rows, kept, t0 = [], [], time.perf_counter()
     for i, item in enumerate(tqdm(ds, total=clips, unit="clip", desc="table 2", disable=not progress)):
         if clips is not None and i >= clips:

@@ -127,7 +127,7 @@ def test_evaluate_command_runs_every_baseline_and_writes_json_and_report(built_d
     assert all(np.isfinite(r["abs_rel"]) and np.isfinite(r["normal_mean"]) and r["refine_seconds"] > 0
                for r in rgb_only)
     pe = [r for r in result["rows"] if r["method"] == "pointe_4d"]
-    assert all(np.isfinite(r["chamfer_l1"]) and np.isnan(r["psnr"]) for r in pe)
+    assert all(np.isfinite(r["chamfer_l1"]) and r["psnr"] is None for r in pe)   # no RGB: null in the JSON
     assert result["baselines"]["rgb_only_estimators"]["modalities"] == ["rgb"]
     assert result["baselines"]["pointe_4d"]["frames"] == 4
     assert "| all | 4D Point-E (CPU-sized) | 2 | - | - |" in result["table"]
