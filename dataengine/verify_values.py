@@ -29,15 +29,22 @@ def value_problems(dec: dict, where: str) -> list[str]:
         if problem:
             problems.append(f"{where}: normals {problem}")
     for name in ("flow", "flow_backward"):   # float32 .npy flow can hold what 16-bit PNGs cannot
-        if name in dec and not _finite(dec[name]):
-            bad = ~np.isfinite(dec[name])
-            frame = int(np.flatnonzero(bad.reshape(len(bad), -1).any(axis=1))[0])
-            problems.append(f"{where}: {name} has {int(bad.sum())} non-finite values (first in frame {frame})")
+        problem = flow_problem(dec[name]) if name in dec else None
+        if problem:
+            problems.append(f"{where}: {name} {problem}")
     return problems
 
 
-def _finite(arr: np.ndarray) -> bool:
-    return arr.size == 0 or bool(np.isfinite(arr.min()) and np.isfinite(arr.max()))
+def _first_frame(bad: np.ndarray) -> int:
+    """Index of the first frame (axis 0) holding a True."""
+    return int(np.flatnonzero(bad.reshape(len(bad), -1).any(axis=1))[0])
+
+
+def flow_problem(flow: np.ndarray) -> str | None:
+    if flow.size == 0 or (np.isfinite(flow.min()) and np.isfinite(flow.max())):
+        return None
+    bad = ~np.isfinite(flow)
+    return f"has {int(bad.sum())} non-finite values (first in frame {_first_frame(bad)})"
 
 
 def depth_problem(depth: np.ndarray, kind: str) -> str | None:
@@ -48,7 +55,7 @@ def depth_problem(depth: np.ndarray, kind: str) -> str | None:
         return None                      # two reductions, no temporaries: the loader's fast path
     finite = np.isfinite(depth)
     bad = ~finite if kind != "metric" else ~finite | (depth < 0)
-    frame = int(np.flatnonzero(bad.reshape(len(bad), -1).any(axis=1))[0])
+    frame = _first_frame(bad)
     what = "non-finite" if kind != "metric" else "non-finite or negative"
     return (f"has {int(bad.sum())} {what} values (first in frame {frame}); expected "
             f"{'metres >= 0, 0 where invalid' if kind == 'metric' else 'finite values'}")
@@ -63,5 +70,5 @@ def normal_problem(normal: np.ndarray) -> str | None:
     bad = ~(unit | (sq <= MIN_NORMAL ** 2))
     if not bad.any():
         return None
-    frame = int(np.flatnonzero(bad.reshape(len(bad), -1).any(axis=1))[0])
+    frame = _first_frame(bad)
     return f"has {int(bad.sum())} vectors that are not unit length (first in frame {frame})"
