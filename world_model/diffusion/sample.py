@@ -41,22 +41,22 @@ class Guidance:
 @torch.no_grad()
 def sample(model, schedule: Schedule, first: torch.Tensor, frames: int, text: torch.Tensor,
            seed: int = 0, steps: int | None = None, guidance: Guidance = Guidance(),
-           uncond_text: torch.Tensor | None = None) -> torch.Tensor:
+           uncond_text: torch.Tensor | None = None, generator: torch.Generator | None = None) -> torch.Tensor:
     """first: [B, 1, 3C, h, w] first-frame latents (rgb | depth | normal); text: [B, L, D];
     uncond_text: the "without text" embedding (default zeros; as released: the encoder's embedding
     of the empty prompt, `text.unconditional`). Returns clean latents [B, frames, 3C, h, w] on
-    first's device (the model's). The noise comes from a CPU generator, so a seed gives the same
-    sample on every device (up to arithmetic)."""
+    first's device (the model's). The noise comes from a CPU generator (`generator`, else one
+    seeded with `seed`), so a seed gives the same sample on every device (up to arithmetic)."""
     sched = schedule.scheduler(schedule.sampler)
     sched.set_timesteps(steps or schedule.sample_steps)
-    gen = torch.Generator().manual_seed(seed)
+    gen = generator if generator is not None else torch.Generator().manual_seed(seed)
     B, _, C3, h, w = first.shape
     dev = first.device
-    cond = torch.zeros(B, frames, C3, h, w, device=dev)
+    cond = torch.zeros(B, frames, C3, h, w, device=dev, dtype=first.dtype)
     cond[:, :1] = first
     no_text = torch.zeros_like(text) if uncond_text is None else uncond_text.to(text)
     guide = _guided_as_released if schedule.as_released else _guided
-    x = (torch.randn((B, frames, C3, h, w), generator=gen) * sched.init_noise_sigma).to(dev)
+    x = (torch.randn((B, frames, C3, h, w), generator=gen) * sched.init_noise_sigma).to(dev, first.dtype)
     old_x0, timesteps = None, sched.timesteps
     for i, t in enumerate(timesteps):
         tt = torch.full((B,), int(t), dtype=torch.long, device=dev)
@@ -66,6 +66,7 @@ def sample(model, schedule: Schedule, first: torch.Tensor, frames: int, text: to
                                    return_dict=False)
         else:
             x = sched.step(pred, t, x, generator=gen).prev_sample
+        x = x.to(first.dtype)           # as the release: latents stay in the model's dtype
     return x + first if schedule.residual else x
 
 
