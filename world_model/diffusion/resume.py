@@ -99,8 +99,9 @@ def restore_point(run: Path, model: torch.nn.Module, gen: torch.Generator) -> Re
             print(f"warning: {run}: resuming from {folder.name}, the newest intact checkpoint", file=sys.stderr)
         return point
     if damaged:
-        raise InputError(damaged[0] + (f" (and {len(damaged) - 1} older checkpoints are damaged too)"
-                                       if len(damaged) > 1 else "; no other checkpoint to resume from"))
+        older = len(damaged) - 1
+        raise InputError(damaged[0] + (f" (and the {older} older checkpoint{'s' if older > 1 else ''} "
+                                       "damaged too)" if older else "; no other checkpoint to resume from"))
     return None
 
 
