@@ -89,3 +89,16 @@ def test_under_skip_the_bad_episode_is_skipped_counted_and_named(tmp_path):
     failures = craft.manifest(tmp_path / "ds")["failures"]
     assert len(failures) == 1 and "ep0/depth/frame_1.npy (frame 1, frame_1.png)" in failures[0]["error"]
     assert len(list(open_dataset(tmp_path / "ds"))) == 1
+
+
+def test_mcap_32fc1_nan_and_inf_are_rep118_invalid_markers_stored_as_zero():
+    """ROS depth images mark no return / too near / too far with NaN / -inf / +inf (REP 118): for
+    MCAP logs they are the sensor's own "invalid", stored as 0, unlike a frame folder's files."""
+    from types import SimpleNamespace
+
+    from dataengine.sources.mcap.ros_images import depth_from_image
+
+    d = np.array([[1.5, np.nan, -np.inf], [np.inf, -2.0, 0.25]], np.float32)
+    msg = SimpleNamespace(encoding="32FC1", is_bigendian=False, height=2, width=3, step=12, data=d.tobytes())
+    assert np.array_equal(depth_from_image(msg, "log.mcap /depth frame 0", 0.001),
+                          np.array([[1.5, 0, 0], [0, 0, 0.25]], np.float32))
