@@ -323,3 +323,47 @@ def test_finite_json_replaces_every_non_finite_number():
     doc, count = finite_json({"a": float("nan"), "b": [1.0, np.float32("inf"), {"c": -np.inf}], "d": np.int64(3),
                               "e": np.array([1.0, np.nan]), "f": "nan"})
     assert doc == {"a": None, "b": [1.0, None, {"c": None}], "d": 3, "e": [1.0, None], "f": "nan"} and count == 4
+
+
+def _inf_depth_pixel(key, members):
+    """The sample's depth stored as float32 .npy (the format allows it) with one +inf pixel."""
+    from dataengine import codecs
+    from dataengine.format import decode_sample
+
+    depth = decode_sample(members, "craft", key=key)["depth"].astype(np.float32)
+    depth[1, 2, 3] = np.inf
+    meta = json.loads(members["meta.json"])
+    meta["members"]["depth"] = "depth.npy"
+    kept = {k: v for k, v in members.items() if k != "depth.png"}
+    return key, {**kept, "depth.npy": codecs.encode_npy(depth), "meta.json": json.dumps(meta).encode()}
+
+
+def test_a_dataset_with_an_inf_depth_pixel_stops_evaluate_and_sample_by_name(built_dataset, tiny_run, tmp_path,
+                                                                              capsys):
+    from tests.dataengine.hostile.craft import copy_dataset, manifest, rewrite_shard
+
+    ds = copy_dataset(built_dataset, tmp_path / "ds")
+    val = next(i for i, s in enumerate(manifest(ds)["shards"]) if s.get("split") == "val")
+    _, key = rewrite_shard(ds, _inf_depth_pixel, index=val)
+    out = tmp_path / "t2.json"
+    assert main(["evaluate", str(tiny_run), str(ds), "--table", "2", "--clips", "1", "--steps", "1",
+                 "--json", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert key in err and "non-finite" in err and "Traceback" not in err and not out.exists()
+    assert main(["sample", str(tiny_run), str(ds), "--out", str(tmp_path / "o"), "--keys", key, "--steps", "1"]) == 2
+    assert key in capsys.readouterr().err and not (tmp_path / "o").exists()
+
+
+def test_a_zero_byte_depth_png_stops_annotate_by_name(tmp_path):
+    from tests.dataengine.hostile.craft import run_cli
+
+    clip = tmp_path / "clip"
+    (clip / "depth").mkdir(parents=True)
+    for i in range(2):
+        cv2.imwrite(str(clip / f"{i:06d}.png"), np.zeros((16, 16, 3), np.uint8))
+        cv2.imwrite(str(clip / "depth" / f"{i:06d}.png"), np.full((16, 16), 1000, np.uint16))
+    (clip / "depth" / "000001.png").write_bytes(b"")
+    res = run_cli("annotate", str(clip), "--out", str(tmp_path / "ds"), "--quiet", "--depth-folder", "depth",
+                  "--normals", "none")
+    assert res.returncode == 2 and "000001.png" in res.stderr and "empty file (0 bytes)" in res.stderr, res.stderr
+    assert "cv::" not in res.stderr and not (tmp_path / "ds").exists()
