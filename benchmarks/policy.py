@@ -2,6 +2,7 @@
 
     python benchmarks/policy.py [--tasks ...] [--demos 50] [--episodes 30] [--steps 8000]
         [--per-task-steps 3000] [--ensemble N] [--jobs 2] [--json PATH]
+        [--no-world-model | --wm-train-steps 3000 --wm-frames 13 --wm-sample-steps 20 [--replan]]
 
 Builds `--demos` expert demonstration scenes per task with the PyBullet source, each executed
 `--executions` times (2: two sources sharing a scene_seed, each its own 5 mm of DART noise
@@ -13,7 +14,13 @@ pointnet_id_per_task` also one pointnet_id per task (`--per-task`); with `--ense
 more training seeds of pointnet_id), and evaluates them closed loop (`world-model policy evaluate`,
 one process per task) on `--episodes` unseen seeds per task, beside the replay of the expert's own
 keyframe actions in the same scenes (the executor's ceiling). The inverse dynamics models get
-oracle future keyframes (the expert's, not world-model predictions). Prints the table next to the
+oracle future keyframes (the expert's, not world-model predictions) in the rows marked oracle; the
+world-model rows (on unless `--no-world-model`) train two keyframe world models on the same demos
+as jobs beside the policies (`world-model train DEMOS --keyframes F`, RGB-DN and the RGB-only twin,
+`--wm-preset`, `--wm-train-steps`) and evaluate `4dwm` (RGB-DN keyframes + pointnet_id) and `unipi`
+(RGB-only keyframes + image_id) on the same seeds (`policy evaluate --world-model`, sampling with
+`--wm-sample-steps`; `--replan`: a new plan after every action), with each episode's attribution
+(the plan's error against the oracle's keyframes) kept in the JSON. Prints the table next to the
 paper's Table 4 and writes `{"policies": {name: {"tasks": {task: {"success_rate": .., "episodes":
 ..}}}}, "targets": ..., "paper": ..., "config": ...}`, `targets` saying per task whether each 4D ID
 row reached 90 % of the replay.
@@ -60,9 +67,13 @@ MODELS = {"pointnet_id": ["--model", "pointnet_id"],
           "pointnet_id_global": ["--model", "pointnet_id", "--head", "global", "--no-change", "--no-proprio"]}
 DEFAULT_MODELS = [m for m in MODELS if m != "pointnet_id_per_task"]
 ID_ROW, ID2D_ROW, BC_ROW = "pointnet_id (oracle keyframes)", "image_id (oracle keyframes)", "image_bc"
+WM_ROW, UNIPI_ROW = "4dwm", "unipi"
+# keyframe world-model run folder -> (`world-model train` modalities, the policy model it drives)
+WORLD_MODELS = {"wm_rgbdn": (["rgb", "depth", "normal"], "pointnet_id"), "wm_rgb": (["rgb"], "image_id")}
 PER_TASK_ROW = "pointnet_id/per-task (oracle keyframes)"
 SCENE_SEED_BASE = 1000
-PAPER_ROW = {ID_ROW: "4DWM (Ours)", PER_TASK_ROW: "4DWM (Ours)", ID2D_ROW: "UniPi*", BC_ROW: "Image-BC"}
+PAPER_ROW = {ID_ROW: "4DWM (Ours)", PER_TASK_ROW: "4DWM (Ours)", ID2D_ROW: "UniPi*", BC_ROW: "Image-BC",
+             WM_ROW: "4DWM (Ours)", UNIPI_ROW: "UniPi*"}
 
 
 def demo_recipe(tasks: list[str], demos: int, size: int, seed: int, expert_noise: float = 0.0,
@@ -114,6 +125,16 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2,
                     help="processes at once, one thread each: models in training, tasks in evaluation")
     ap.add_argument("--size", type=int, default=64, help="image height and width")
+    ap.add_argument("--no-world-model", action="store_true",
+                    help="skip the world-model rows (4dwm, unipi) and their keyframe world models' training")
+    ap.add_argument("--wm-preset", default="tiny", help="`world-model train --preset` of the keyframe world models")
+    ap.add_argument("--wm-train-steps", type=int, default=3000, help="training steps per keyframe world model")
+    ap.add_argument("--wm-frames", type=int, default=13,
+                    help="keyframe clip length (`world-model train --keyframes F`: the first frame + F - 1 "
+                         "keyframes, at most 13, the paper's)")
+    ap.add_argument("--wm-sample-steps", type=int, default=20,
+                    help="sampling steps per plan (`policy evaluate --wm-steps`)")
+    ap.add_argument("--replan", action="store_true", help="world-model rows: a new plan after every action")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--work", type=Path, default=None, help="keep demos and runs here (default: a temp folder)")
     ap.add_argument("--json", type=Path, default=None)
@@ -121,6 +142,8 @@ def main(argv=None) -> int:
     from world_model.outputs_guard import exit_on_bad_json_output
 
     exit_on_bad_json_output(args.json)   # before the work: never replaces a dataset's or run's file
+    if not 2 <= args.wm_frames <= 13 or args.wm_train_steps < 1 or args.wm_sample_steps < 1:
+        ap.error("--wm-frames must be 2 to 13 and --wm-train-steps, --wm-sample-steps at least 1")
     if args.jobs < 1 or args.executions < 1:
         ap.error(f"--jobs and --executions must be >= 1, got {args.jobs} and {args.executions}")
     if args.ensemble and ("pointnet_id" not in args.models or args.ensemble < 2):
@@ -164,6 +187,7 @@ def run(args, work: Path) -> int:
     if args.json is not None:
         out = {"policies": doc["policies"], "targets": targets, "paper": PAPER_TABLE4, "paper_rows": PAPER_ROW,
                "future_keyframes": doc["future_keyframes"], "eval_seeds": doc["eval_seeds"], "seconds": times,
+               **{k: doc[k] for k in ("planned_keyframes", "replan", "world_models", "attribution") if k in doc},
                "config": {k: v for k, v in vars(args).items() if k not in ("json", "work")}}
         args.json.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(args.json, json.dumps(out, indent=1, default=str).encode())
@@ -188,7 +212,31 @@ def train_jobs(args, work: Path) -> list[tuple[str, list[str]]]:
     for seed in ensemble_seeds(args)[1:]:
         jobs.append((args.steps, f"pointnet_id_seed{seed}",
                      train_command(args, work, "pointnet_id", f"run_pointnet_id_seed{seed}", seed=seed)))
+    for name in world_models(args):     # weighted as the longest jobs: a diffusion step costs most
+        jobs.append((3 * args.wm_train_steps, name, world_model_command(args, work, name)))
     return [(label, command) for _, label, command in sorted(jobs, key=lambda j: -j[0])]
+
+
+def world_models(args) -> list[str]:
+    """The keyframe world models whose policy is among --models (none with --no-world-model)."""
+    return [] if args.no_world_model else [n for n, (_, model) in WORLD_MODELS.items() if model in args.models]
+
+
+def world_model_command(args, work: Path, name: str) -> list[str]:
+    """`world-model train` of one keyframe world model; --resume: a kept --work folder continues it
+    (a new folder starts it: there is no checkpoint to resume)."""
+    return [sys.executable, "-m", "world_model.cli", "train", str(work / "demos"), "--keyframes", str(args.wm_frames),
+            "--modalities", *WORLD_MODELS[name][0], "--preset", args.wm_preset, "--out", str(work / name),
+            "--max-steps", str(args.wm_train_steps), "--seed", str(args.seed), "--resume", "--quiet"]
+
+
+def world_model_arguments(args, work: Path) -> list[str]:
+    """`policy evaluate`'s world-model options (none without world models)."""
+    names = world_models(args)
+    if not names:
+        return []
+    return ["--world-model", *[str(work / n) for n in names], "--wm-steps", str(args.wm_sample_steps),
+            *(["--replan"] if args.replan else [])]
 
 
 def ensemble_seeds(args) -> list[int]:
@@ -251,7 +299,8 @@ def evaluate_all(args, runs: list[str], work: Path, tasks: list[str]) -> dict | 
 
     def one(task: str) -> int:
         out = work / f"evaluate_{task}.json"
-        rc = run_logged([sys.executable, "-m", "world_model.cli", "policy", "evaluate", *runs, "--tasks", task,
+        rc = run_logged([sys.executable, "-m", "world_model.cli", "policy", "evaluate", *runs,
+                         *world_model_arguments(args, work), "--tasks", task,
                          "--episodes", str(args.episodes), "--seed", str(args.seed), "--json", str(out),
                          "--videos", str(work / "videos")], work / f"evaluate_{task}.log")
         done.append(task)
@@ -273,10 +322,15 @@ def evaluate_all(args, runs: list[str], work: Path, tasks: list[str]) -> dict | 
 def merge_evaluations(docs: list[dict], work: Path) -> dict:
     merged = {"policies": {}, "future_keyframes": docs[0]["future_keyframes"], "eval_seeds": {},
               "episodes": docs[0]["episodes"]}
+    for key in ("planned_keyframes", "replan", "world_models"):     # the same in every task's document
+        if key in docs[0]:
+            merged[key] = docs[0][key]
     for d in docs:
         for row, entry in d["policies"].items():
             merged["policies"].setdefault(row, {"tasks": {}})["tasks"].update(entry["tasks"])
         merged["eval_seeds"].update(d["eval_seeds"])
+        for row, tasks in d.get("attribution", {}).items():
+            merged.setdefault("attribution", {}).setdefault(row, {}).update(tasks)
     atomic_write_bytes(work / "evaluate.json", json.dumps(merged, indent=1).encode())
     return merged
 
@@ -303,7 +357,26 @@ def check_targets(rows: dict, tasks: list[str]) -> dict:
     ordered = all(r in means for r in (ID_ROW, ID2D_ROW, BC_ROW)) and means[ID_ROW] > means[ID2D_ROW] > means[BC_ROW]
     lines.append("mean success: " + ", ".join(f"{k} {v:.2f}" for k, v in means.items())
                  + f" -> ordering 4D ID > 2D ID > Image-BC {'holds' if ordered else 'does not hold'}")
-    return {"per_task": per_task, "means": means, "ordering_holds": ordered, "lines": lines}
+    out = {"per_task": per_task, "means": means, "ordering_holds": ordered, "lines": lines}
+    planned = planned_targets(rows, tasks, means)
+    if planned:
+        out["world_model"] = planned
+        lines.extend(planned["lines"])
+    return out
+
+
+def planned_targets(rows: dict, tasks: list[str], means: dict) -> dict | None:
+    """Issue 35's targets where the world-model rows ran (without --replan: rows named exactly
+    4dwm/unipi): 4dwm > unipi > image_bc on the mean, and 4dwm at >= 50 % of its own oracle row's mean."""
+    if WM_ROW not in rows:
+        return None
+    wm = {r: sum(rows[r]["tasks"][t]["success_rate"] for t in tasks) / len(tasks) for r in (WM_ROW, UNIPI_ROW) if r in rows}
+    ordered = all(r in wm for r in (WM_ROW, UNIPI_ROW)) and BC_ROW in means and wm[WM_ROW] > wm[UNIPI_ROW] > means[BC_ROW]
+    half = ID_ROW in means and wm[WM_ROW] >= 0.5 * means[ID_ROW]
+    lines = ["world-model rows: " + ", ".join(f"{k} {v:.2f}" for k, v in wm.items())
+             + f" -> 4dwm > unipi > image_bc {'holds' if ordered else 'does not hold'}; 4dwm >= 50 % of "
+             f"{ID_ROW} ({means.get(ID_ROW, float('nan')):.2f}): {'met' if half else 'not met'}"]
+    return {"means": wm, "ordering_holds": ordered, "half_of_oracle": half, "lines": lines}
 
 
 if __name__ == "__main__":

@@ -81,15 +81,16 @@ def planned_row_name(policy, planner, replan: bool = False) -> str:
 
 
 def table_rows(policies: list, planners: list, replan: bool = False) -> list[Row]:
-    """The replay, every policy with oracle futures, then every inverse dynamics policy with every
-    world model it can act on (pointnet_id reads clouds: only a world model that predicts depth)."""
+    """The replay, every policy with oracle futures, then the paper's pairings: an RGB-DN world
+    model drives every point-cloud inverse dynamics policy (pointnet_id ...), an RGB-only one every
+    image one (image_id ...)."""
     rows = [Row(REPLAY, None)] + [Row(row_name(p), p) for p in policies]
     for planner in planners:
-        pairs = [p for p in policies if p.needs_future and (planner.has_depth or not p.name.startswith("pointnet_id"))]
+        pairs = [p for p in policies if p.needs_future and p.name.startswith("pointnet_id") == planner.has_depth]
         if not pairs:
             raise InputError(f"--world-model {planner.run}: no inverse dynamics policy to act on its keyframes "
-                             f"(it predicts {', '.join(planner.modalities)}; pointnet_id needs depth, image_id "
-                             "takes either)")
+                             f"(it predicts {', '.join(planner.modalities)}; an RGB-DN world model drives "
+                             "pointnet_id, which needs depth; an RGB-only one drives image_id)")
         rows += [Row(planned_row_name(p, planner, replan), p, planner) for p in pairs]
     return rows
 
@@ -185,7 +186,8 @@ def _oracles(task: str, cfg: EvalConfig, view: dict, used: set[int]):
 
 
 def _save(cfg: EvalConfig, name: str, task: str, e: int, r) -> None:
-    stem = f"{name.split(' ')[0].replace('/', '-')}_{task}_{e:03d}" + ("_replan" if name.endswith("/replan") else "")
+    slug = "".join(c if c.isalnum() or c == "_" else "-" for c in name.replace(" (oracle keyframes)", ""))
+    stem = f"{'-'.join(filter(None, slug.split('-')))}_{task}_{e:03d}"
     if cfg.videos is not None:
         frames = _beside_plan(r.frames, r.plans[0]) if r.plans else r.frames
         save_video(cfg.videos / f"{stem}.mp4", frames, fps=2.0)      # one frame per keyframe

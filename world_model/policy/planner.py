@@ -60,9 +60,17 @@ class WorldModelPlanner:
         return {"run": str(self.run), "checkpoint": self.checkpoint, "modalities": list(self.modalities),
                 "frames": self.frames, "steps": self.steps or self.schedule.sample_steps}
 
-    @torch.no_grad()
     def plan(self, now: State, instruction: str, seed: int) -> list[State]:
-        """F - 1 predicted future states of `now`'s cameras (the same seed: the same plan)."""
+        """F - 1 predicted future states of `now`'s cameras (the same seed: the same plan). The last
+        plan is kept: several policies acting on one world model's plan of the same scene (the same
+        observation, instruction and seed) share one sampling."""
+        key = (seed, instruction, *[(c, v.rgb.tobytes(), np.asarray(v.depth).tobytes()) for c, v in now.views.items()])
+        if getattr(self, "_last", (None,))[0] != key:
+            self._last = (key, self._sample(now, instruction, seed))
+        return list(self._last[1])
+
+    @torch.no_grad()
+    def _sample(self, now: State, instruction: str, seed: int) -> list[State]:
         from world_model.diffusion import batches
         from world_model.diffusion import modalities as M
         from world_model.diffusion.first_frame import frame_item

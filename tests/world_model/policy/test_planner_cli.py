@@ -61,7 +61,7 @@ def test_bad_world_model_usage_exits_2(runs, pick_demos, tmp_path, capsys):
     assert main(["policy", "evaluate", pn, "--replan", "--episodes", "1"]) == 2
     assert "go with --world-model" in capsys.readouterr().err
     assert main(["policy", "evaluate", pn, "--world-model", str(runs / "wm_rgb"), "--episodes", "1"]) == 2
-    assert "pointnet_id needs depth" in capsys.readouterr().err
+    assert "pointnet_id, which needs depth" in capsys.readouterr().err
     clips = tmp_path / "clips"          # a world model of evenly spaced frames, not keyframes
     assert main(["train", str(pick_demos), "--out", str(clips), "--max-steps", "1", "--batch-size", "2", "--quiet"]) == 0
     assert main(["policy", "evaluate", pn, "--world-model", str(clips), "--episodes", "1"]) == 2
@@ -95,5 +95,5 @@ def test_a_keyframe_model_that_learnt_nothing_plans_the_present(pick_demos, tmp_
         v = s.views["front"]
         assert np.abs(v.depth - d).max() < 1e-3 * d.max() and np.array_equal(v.K, now.views["front"].K)
         assert np.abs(v.rgb.astype(int) - now.views["front"].rgb).max() <= 1 and s.hand is None
-    again = planner.plan(now, "place the block on the marked spot", seed=3)
+    again = load_planner(tmp_path / "wm", steps=2).plan(now, "place the block on the marked spot", seed=3)   # sampled anew
     assert all(np.array_equal(a.views["front"].depth, b.views["front"].depth) for a, b in zip(plan, again))

@@ -1,0 +1,67 @@
+"""benchmarks/policy.py's world-model rows: the keyframe world models trained as jobs beside the
+policies, `policy evaluate --world-model` options, the attribution merged over the per-task
+documents and the issue's targets for 4dwm (pure functions, no training here)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[3]
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location("policy_benchmark_wm", ROOT / "benchmarks" / "policy.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _args(**kw):
+    base = dict(models=["pointnet_id", "image_id", "image_bc"], tasks=["a"], jobs=2, steps=10, per_task_steps=5,
+                ensemble=0, seed=4, preset="tiny", noise=0.02, lead_frames=2, executions=1, no_world_model=False,
+                wm_preset="tiny", wm_train_steps=7, wm_frames=9, wm_sample_steps=3, replan=False)
+    return argparse.Namespace(**{**base, **kw})
+
+
+def test_keyframe_world_models_are_training_jobs(tmp_path):
+    b = _bench()
+    jobs = b.train_jobs(_args(), tmp_path)
+    assert [label for label, _ in jobs[:2]] == ["wm_rgbdn", "wm_rgb"]          # the longest first
+    rgbdn, rgb = dict(jobs)["wm_rgbdn"], dict(jobs)["wm_rgb"]
+    assert rgbdn[rgbdn.index("--keyframes") + 1] == "9" and rgbdn[rgbdn.index("--max-steps") + 1] == "7"
+    assert rgbdn[rgbdn.index("--modalities") + 1:rgbdn.index("--preset")] == ["rgb", "depth", "normal"]
+    assert rgb[rgb.index("--modalities") + 1:rgb.index("--preset")] == ["rgb"] and "--resume" in rgb
+    assert rgb[rgb.index("--out") + 1] == str(tmp_path / "wm_rgb") and rgb[rgb.index("--seed") + 1] == "4"
+    assert b.world_model_arguments(_args(replan=True), tmp_path) == [
+        "--world-model", str(tmp_path / "wm_rgbdn"), str(tmp_path / "wm_rgb"), "--wm-steps", "3", "--replan"]
+    # only the world models whose policy is trained, none when asked
+    assert b.world_models(_args(models=["pointnet_id", "image_bc"])) == ["wm_rgbdn"]
+    assert b.world_model_arguments(_args(no_world_model=True), tmp_path) == []
+    assert not {"wm_rgbdn", "wm_rgb"} & set(dict(b.train_jobs(_args(no_world_model=True), tmp_path)))
+
+
+def _doc(task: str, rows: dict) -> dict:
+    return {"policies": {r: {"tasks": {task: {"success_rate": k / 10, "successes": k, "episodes": 10}}}
+                         for r, k in rows.items()},
+            "future_keyframes": "oracle", "eval_seeds": {task: list(range(10))}, "episodes": 10,
+            "planned_keyframes": "predicted", "replan": False, "world_models": {"4dwm": {"run": "wm_rgbdn"}},
+            "attribution": {"4dwm": {task: [{"seed": 1, "chamfer_mm": 2.0}]}}}
+
+
+def test_attribution_is_merged_and_the_world_model_targets_judged(tmp_path):
+    b = _bench()
+    rows = {b.REPLAY_ROW: 10, b.ID_ROW: 9, b.ID2D_ROW: 5, b.BC_ROW: 1, b.WM_ROW: 6, b.UNIPI_ROW: 3}
+    merged = b.merge_evaluations([_doc("open_jar", rows), _doc("lid_off", {**rows, b.WM_ROW: 4})], tmp_path)
+    assert set(merged["attribution"]["4dwm"]) == {"open_jar", "lid_off"}
+    assert merged["world_models"] == {"4dwm": {"run": "wm_rgbdn"}} and merged["replan"] is False
+    t = b.check_targets(merged["policies"], ["open_jar", "lid_off"])
+    wm = t["world_model"]
+    assert wm["means"] == {"4dwm": 0.5, "unipi": 0.3} and wm["ordering_holds"]      # 0.5 > 0.3 > 0.1
+    assert wm["half_of_oracle"]                                                     # 0.5 >= 0.5 x 0.9
+    low = b.check_targets(b.merge_evaluations([_doc("open_jar", {**rows, b.WM_ROW: 2})], tmp_path)["policies"],
+                          ["open_jar"])["world_model"]
+    assert not low["ordering_holds"] and not low["half_of_oracle"]                  # 0.2 < 0.3; 0.2 < 0.45
+    oracle_only = {r: merged["policies"][r] for r in (b.REPLAY_ROW, b.ID_ROW)}
+    assert "world_model" not in b.check_targets(oracle_only, ["open_jar"])
