@@ -20,6 +20,7 @@ MAX_SEEDS = 100             # `sample --seeds`: sampled futures per clip
 MAX_SAMPLES_PER_CLIP = 100  # `evaluate --samples-per-clip` (paper: 10)
 MAX_CLIPS = 1_000_000       # `--samples`, `--clips`: caps on how many clips are read
 MAX_METRES = 1e4            # `--near`, `--far`
+MAX_EPISODES = 100_000      # `policy evaluate --episodes`, per task
 
 
 def int_in(low: int, high: int):

@@ -86,8 +86,12 @@ def _planners(args) -> list:
 
 
 def run(args) -> int:
-    if args.episodes < 1:
-        raise InputError(f"--episodes must be at least 1, got {args.episodes}")
+    from world_model.arg_bounds import MAX_EPISODES, MAX_SEED
+
+    if not 1 <= args.episodes <= MAX_EPISODES:
+        raise InputError(f"--episodes must be from 1 to {MAX_EPISODES}, got {args.episodes}")
+    if not 0 <= args.seed <= MAX_SEED:
+        raise InputError(f"--seed must be from 0 to {MAX_SEED}, got {args.seed}")
     if args.json is not None:      # before the rollouts: never replaces a dataset's or run's file
         from world_model.outputs_guard import check_json_output
 

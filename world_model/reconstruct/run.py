@@ -27,9 +27,13 @@ import numpy as np
 from tqdm import tqdm
 
 from dataengine.errors import InputError
+from dataengine.limits import MAX_FRAMES, MAX_IMAGE_SIDE
+from world_model.arg_bounds import MAX_METRES
 
 from .frame_select import frame_indices, parse_frames, select
 from .outputs import Summary, check_destinations, clear_previous_run, clip_folder, write_clip
+
+MAX_WORKERS = 64      # worker processes: far above the cores of any machine this runs on
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -222,8 +226,8 @@ def _check_frame_options(args) -> None:
     """--frames / --num-frames checked before anything is read (per clip: frame_select)."""
     if args.frames is not None and args.num_frames is not None:
         raise InputError("give --frames or --num-frames, not both")
-    if args.num_frames is not None and args.num_frames < 1:
-        raise InputError(f"--num-frames must be at least 1, got {args.num_frames}")
+    if args.num_frames is not None and not 1 <= args.num_frames <= MAX_FRAMES:
+        raise InputError(f"--num-frames must be from 1 to {MAX_FRAMES}, got {args.num_frames}")
     if args.frames is not None:
         try:
             args.frames = parse_frames(args.frames)
@@ -242,8 +246,10 @@ def _prepare(args):
         raise InputError(f"{args.source}: no such dataset folder or shard")
     if args.samples is not None and args.samples < 1:
         raise InputError(f"--samples must be at least 1, got {args.samples}")
-    if args.workers < 0:
-        raise InputError(f"--workers must be 0 or more, got {args.workers}")
+    if not 0 <= args.workers <= MAX_WORKERS:
+        raise InputError(f"--workers must be from 0 to {MAX_WORKERS}, got {args.workers}")
+    if args.resize and not all(1 <= side <= MAX_IMAGE_SIDE for side in args.resize):
+        raise InputError(f"--resize sides must be from 1 to {MAX_IMAGE_SIDE}, got {args.resize}")
     _check_frame_options(args)
     _check_depth_range(args)
     try:
@@ -262,8 +268,8 @@ def _prepare(args):
 def _check_depth_range(args) -> None:
     for name in ("near", "far"):
         v = getattr(args, name)
-        if v is not None and not v > 0:
-            raise InputError(f"--{name} must be a positive distance in metres, got {v}")
+        if v is not None and not 0 < v <= MAX_METRES:    # NaN and inf fail too
+            raise InputError(f"--{name} must be a positive distance in metres (at most {MAX_METRES:g}), got {v}")
     if args.near is not None and args.far is not None and not args.near < args.far:
         raise InputError(f"--near ({args.near}) must be smaller than --far ({args.far})")
 

@@ -367,3 +367,20 @@ def test_a_zero_byte_depth_png_stops_annotate_by_name(tmp_path):
                   "--normals", "none")
     assert res.returncode == 2 and "000001.png" in res.stderr and "empty file (0 bytes)" in res.stderr, res.stderr
     assert "cv::" not in res.stderr and not (tmp_path / "ds").exists()
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["reconstruct", "{ds}", "--num-frames", str(10**9)], "--num-frames must be from 1 to 10000"),
+    (["reconstruct", "{ds}", "--workers", "100000"], "--workers must be from 0 to 64"),
+    (["reconstruct", "{ds}", "--resize", "100000", "100000"], "--resize sides must be from 1 to 4096"),
+    (["reconstruct", "{ds}", "--near", "inf"], "--near must be a positive distance"),
+    (["reconstruct", "{ds}", "--far", "nan"], "--far must be a positive distance"),
+    (["policy", "evaluate", "RUN", "--episodes", str(10**9)], "--episodes must be from 1 to 100000"),
+    (["policy", "evaluate", "RUN", "--seed", str(2**70)], "--seed must be from 0 to 4294967295"),
+])
+def test_the_other_verbs_numbers_are_bounded_before_any_work(built_dataset, tmp_path, capsys, argv, message):
+    argv = [a.replace("{ds}", str(built_dataset)) for a in argv]
+    out = ["--json", str(tmp_path / "o.json")] if argv[0] == "policy" else ["--out", str(tmp_path / "o")]
+    assert main([*argv, *out]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "o").exists() and not (tmp_path / "o.json").exists()
