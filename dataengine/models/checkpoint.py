@@ -136,7 +136,7 @@ def load_checkpoint(folder: Path, names: tuple[str, ...],
     for name in names:
         path = folder / f"{name}.safetensors"
         if not path.is_file():
-            raise InputError(f"{path}: missing (a complete checkpoint holds it)")
+            raise InputError(f"{path}: missing (the checkpoint holds no {path.name})")
         found = read_header(path)
         if expected is not None and name in expected:
             check_tensors(path, found, expected[name], subset=name in subset)
