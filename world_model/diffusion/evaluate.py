@@ -39,8 +39,9 @@ def predict(model, schedule, codec, text_encoder, item: dict, seed: int = 0, ste
     words = [check_text(str(item[f]), f"clip {key!r}: {f}") for f in ("instruction", "embodiment")]
     b = batches.make_batch(batches.collate([item], modalities), codec)
     text = text_encoder([prompt(*words)])
-    z = sample(model, schedule, b.cond[:, :1], item["rgb"].shape[0], text, seed=seed, steps=steps,
-               guidance=guidance)
+    uncond = text_encoder.unconditional(1) if schedule.as_released else None   # the empty prompt, as released
+    z = sample(model, schedule, b.cond[:, :1], codec.latent_frames(item["rgb"].shape[0]), text, seed=seed,
+               steps=steps, guidance=guidance, uncond_text=uncond)
     video = batches.decode(codec, z)
     check_sampled(video[:, :, :3], item["rgb"][:1], f"{where + ': ' if where else ''}clip {key!r}, seed {seed}")
     arrays = _arrays(video)

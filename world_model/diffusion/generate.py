@@ -41,7 +41,8 @@ from .codec import make_codec
 from .first_frame import DEFAULT_DEPTH_SCALE, frame_item, read_first_frame
 from .model import ModelConfig, RGBDNTransformer
 from .output_checks import check_sampled
-from .sample import Guidance, sample
+from .pipeline import TesserActPipeline
+from .sample import Guidance
 from .schedule import Schedule
 from .text import MiniLMText, T5Text, prompt
 
@@ -54,8 +55,11 @@ def load_run(run: Path, weights: str = "ema"):
     compared with the model the config describes before anything is built or loaded."""
     from dataengine.models.checkpoint import latest_checkpoint
 
+    from .pipeline import is_released_folder, load_released_run
     from .run_config import checked_weights
 
+    if is_released_folder(run):     # a released TesserAct / CogVideoX-5b-I2V folder (pipeline.py)
+        return load_released_run(run)
     ckpt = latest_checkpoint(run)
     if ckpt is None:
         raise InputError(f"{run}: no checkpoint (train first: world-model train DATA --out {run} ...)")
@@ -102,17 +106,16 @@ def generate(run: Path, image: Path, instruction: str, out: Path, embodiment: st
     check_request(instruction, embodiment, seed, frames, steps)
     check_new_folder(out, "--out")
     frame = read_first_frame(image, depth, normal, depth_scale)
-    model, schedule, codec, text_encoder, cfg, ckpt = load_run(run)
+    pipe = TesserActPipeline.from_pretrained(run)          # a run or a released folder
+    cfg, ckpt = pipe.config, pipe.checkpoint
     if layout == "tesseract" and len(run_modalities(cfg)) < 3:
         raise InputError(f"--layout tesseract needs depth and normals; {run} predicts "
                          f"{', '.join(run_modalities(cfg))} only")
     H, W, F = cfg["height"], cfg["width"], frames or cfg["frames"]
     item = frame_item(frame, (H, W), image.stem)
     item.update(instruction=instruction, embodiment=embodiment)
-    b = batches.make_batch(batches.collate([item], run_modalities(cfg)), codec)
-    text = text_encoder([prompt(instruction, embodiment)])
-    z = sample(model, schedule, b.cond[:, :1], F, text, seed=seed, steps=steps, guidance=guidance)
-    video = batches.decode(codec, z)[0]                                     # [F, 9, H, W]
+    video = pipe.predict_item(item, prompt(instruction, embodiment), F, seed=seed, steps=steps,
+                              guidance=guidance)                            # [F', 9, H, W]
     check_sampled(video[:, :3], item["rgb"], f"{run} ({ckpt.name})")
     episode = _episode(video, instruction, embodiment, image.stem, H, W, run_modalities(cfg))
     description = {"model": "tesseract_rgbdn", "run": str(run), "checkpoint": ckpt.name, "seed": seed,
