@@ -170,6 +170,7 @@ def test_a_run_from_before_the_twin_logit_is_named_as_such(tmp_path):
     cfg = {"model": "image_bc", "preset": "tiny"}
     model = make_policy(cfg)
     model.head[-1] = torch.nn.Linear(model.head[-1].in_features, 10)      # the old action layout
-    save_run(tmp_path / "old", 1, model, {"policy": cfg, "codec": {"mean": [0.0] * 3, "spread": [1.0] * 3}}, [])
+    save_run(tmp_path / "old", 1, model, {"policy": cfg, "codec": {"mean": [0.0] * 3, "spread": [1.0] * 3},
+                                          "cameras": ["front"], "height": 64, "width": 64}, [])
     with pytest.raises(InputError, match="before the half-turn twin logit.*train it again"):
         load_policy(tmp_path / "old")
