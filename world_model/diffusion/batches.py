@@ -59,8 +59,11 @@ def bucket_batches(items, batch_size: int, modalities=MODALITIES):
     members have different sizes or frame counts trains on homogeneous batches. Items wait in their
     bucket; a bucket is emitted when full (leftovers at the end of an epoch are dropped, as
     drop_last drops a short last batch)."""
+    from .clip_checks import warn_if_padded
+
     buckets: dict[tuple, list] = {}
     for item in items:
+        warn_if_padded(item)          # the loader repeats frames of short clips: never in silence
         key = tuple(item["rgb"].shape)
         bucket = buckets.setdefault(key, [])
         bucket.append(item)

@@ -5,9 +5,13 @@
 - `check_not_padded(item, frames)`: the loader's `num_frames=N` repeats frames of a clip shorter
   than N; scoring a prediction against repeated frames (and copying the first frame onto them)
   gives numbers that look like results, so evaluation refuses such clips by name.
+- `warn_if_padded(item)`: training keeps such clips (a short demonstration still teaches) but
+  warns, naming the clip.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import torch
 
@@ -26,14 +30,26 @@ def check_finite(item: dict, where: str = "") -> None:
 
 
 def check_not_padded(item: dict, frames: int, where: str = "") -> None:
-    index = item.get("frame_index")
-    if index is None:
-        return
-    stored = int(torch.unique(torch.as_tensor(index)).numel())
-    if stored < frames:
+    stored = distinct_frames(item)
+    if stored is not None and stored < frames:
         raise InputError(f"{_where(item, where)}: {stored} distinct frames, the run needs {frames}: the loader "
                          f"would repeat frames to fill the clip and the scores would be of repeated frames; "
                          "evaluate clips of at least the run's frame count")
+
+
+def distinct_frames(item: dict) -> int | None:
+    """How many different stored frames the item holds (None: the loader did not say)."""
+    index = item.get("frame_index")
+    return None if index is None else int(torch.unique(torch.as_tensor(index)).numel())
+
+
+def warn_if_padded(item: dict) -> None:
+    """Training may learn from a short clip, but not in silence: one warning per clip (Python's
+    warnings show an identical message once)."""
+    stored, frames = distinct_frames(item), int(item["rgb"].shape[0])
+    if stored is not None and stored < frames:
+        warnings.warn(f"clip {item.get('key')!r}: {stored} distinct frames repeated to fill {frames} "
+                      "(a clip shorter than the run's frame count)", RuntimeWarning, stacklevel=2)
 
 
 def check_clip(item: dict, frames: int, where: str = "") -> None:
