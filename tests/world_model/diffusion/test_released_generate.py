@@ -116,3 +116,20 @@ def test_sample_verb_takes_a_released_folder(released, built_dataset, tmp_path):
                  "--steps", "1"]) == 0
     (item,) = list(open_dataset(str(tmp_path / "s")))
     assert item["rgb"].shape[0] == 9 and item["rgb"].shape[-2:] == (32, 32)
+
+
+def test_evaluate_verb_takes_a_released_folder(released, tmp_path):
+    import json
+
+    from dataengine.build import build
+    from dataengine.recipe import parse_recipe
+    from tests.conftest import tiny_recipe
+    from world_model.cli import main
+
+    recipe = tiny_recipe()
+    recipe["sources"][0].update(episodes=3, params={"frames": 9, "height": 32, "width": 32, "cameras": ["front"]})
+    recipe["splits"] = {"train": 0.4, "val": 0.6}
+    build(parse_recipe(recipe), tmp_path / "ds", progress=False)
+    assert main(["evaluate", str(released), str(tmp_path / "ds"), "--table", "2", "--clips", "1", "--steps", "1",
+                 "--json", str(tmp_path / "t2.json")]) == 0
+    assert json.loads((tmp_path / "t2.json").read_text())
