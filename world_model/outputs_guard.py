@@ -101,7 +101,7 @@ def check_new_folder(path: Path, option: str = "--out") -> None:
     """Refuse an output folder that exists with anything in it, or a path under a regular file."""
     path = Path(path)
     _check_parents(path, option)
-    if path.is_file() or (path.is_dir() and any(path.iterdir())) or (path.exists() and not path.is_dir()):
+    if path.exists() and not (path.is_dir() and not any(path.iterdir())):
         kind = owner_kind(path) if path.is_dir() else None
         raise InputError(f"{option} {path}: exists" + (f" and is {kind}" if kind else "")
                          + "; remove it or choose another path (outputs never replace a folder)")

@@ -85,6 +85,19 @@ def _planners(args) -> list:
     return [load_planner(r, args.wm_steps, guidance) for r in args.world_model]
 
 
+def _check_outputs(args) -> None:
+    """Before the rollouts: --json replaces no dataset's or run's file; --videos and --rrd are
+    no dataset or run folder and hold no policy run (world_model/outputs_guard.py)."""
+    from world_model.outputs_guard import check_json_output, check_owned_folder
+
+    if args.json is not None:
+        check_json_output(args.json, "--json")
+    runs = [*args.runs, *(r for group in args.ensemble for r in group)]
+    for option, folder in (("--videos", args.videos), ("--rrd", args.rrd)):
+        if folder is not None:
+            check_owned_folder(folder, option, runs)
+
+
 def run(args) -> int:
     from world_model.arg_bounds import MAX_EPISODES, MAX_SEED
 
@@ -92,10 +105,7 @@ def run(args) -> int:
         raise InputError(f"--episodes must be from 1 to {MAX_EPISODES}, got {args.episodes}")
     if not 0 <= args.seed <= MAX_SEED:
         raise InputError(f"--seed must be from 0 to {MAX_SEED}, got {args.seed}")
-    if args.json is not None:      # before the rollouts: never replaces a dataset's or run's file
-        from world_model.outputs_guard import check_json_output
-
-        check_json_output(args.json, "--json")
+    _check_outputs(args)
     import torch
 
     torch.set_num_threads(1)          # small models: thread waits on a busy machine cost more than they give

@@ -131,6 +131,10 @@ def test_policy_evaluate_json_is_checked_before_any_rollout(dataset, tmp_path, c
     before = _digest(dataset)
     _refused(["policy", "evaluate", str(tmp_path / "no-run"), "--json", str(dataset / "manifest.json")], capsys,
              "--json", "belongs to a dataset folder")
+    _refused(["policy", "evaluate", str(tmp_path / "no-run"), "--videos", str(dataset)], capsys,
+             "--videos", "is a dataset folder")
+    _refused(["policy", "evaluate", str(tmp_path / "no-run"), "--rrd", str(tmp_path)], capsys,
+             "--rrd", "holds the input")
     assert _digest(dataset) == before
 
 
