@@ -234,3 +234,34 @@ def test_resume_cleans_what_a_killed_run_left(built_dataset, trained_run, tmp_pa
 
 def _data_of(run: Path) -> str:
     return json.loads((run / "train_config.json").read_text())["data"][0]
+
+
+KILLED_IN_A_WRITE = """
+import json, os, signal, sys
+import safetensors.torch as st
+from world_model.diffusion.train import TrainConfig, train
+
+real_save = st.save_file
+def save_then_die(*args, **kwargs):      # the first tensor file of the checkpoint written, then SIGKILL
+    real_save(*args, **kwargs)
+    os.kill(os.getpid(), signal.SIGKILL)
+st.save_file = save_then_die
+cfg = json.loads(sys.argv[3])
+train(sys.argv[1], sys.argv[2], TrainConfig(**cfg), max_steps=1, progress=False)
+"""
+
+
+def test_a_run_sigkilled_inside_a_checkpoint_write_leaves_nothing_the_next_run_keeps(built_dataset, tmp_path,
+                                                                                     capsys):
+    run = tmp_path / "run"
+    cfg = json.dumps({k: v for k, v in CFG.__dict__.items()})
+    proc = subprocess.Popen([sys.executable, "-c", KILLED_IN_A_WRITE, str(built_dataset), str(run), cfg],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == -signal.SIGKILL, err[-2000:]
+    left = [p.name for p in (run / "checkpoints").iterdir()]
+    assert left == [f".step-000001.{proc.pid}.tmp"] and metric_steps(run) == [1]      # what the kill left
+    rows = train(str(built_dataset), run, CFG, max_steps=2, progress=False)          # the same command again
+    assert [r["step"] for r in rows] == [1, 2] and metric_steps(run) == [1, 2]
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["latest", "step-000001", "step-000002"]
+    assert f"taking over the lock of process PID {proc.pid}" in capsys.readouterr().err
