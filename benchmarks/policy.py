@@ -372,7 +372,7 @@ def planned_targets(rows: dict, tasks: list[str], means: dict) -> dict | None:
         return None
     wm = {r: sum(rows[r]["tasks"][t]["success_rate"] for t in tasks) / len(tasks) for r in (WM_ROW, UNIPI_ROW) if r in rows}
     ordered = all(r in wm for r in (WM_ROW, UNIPI_ROW)) and BC_ROW in means and wm[WM_ROW] > wm[UNIPI_ROW] > means[BC_ROW]
-    half = ID_ROW in means and wm[WM_ROW] >= 0.5 * means[ID_ROW]
+    half = means.get(ID_ROW, 0) > 0 and wm[WM_ROW] >= 0.5 * means[ID_ROW]     # of a ceiling above zero
     lines = ["world-model rows: " + ", ".join(f"{k} {v:.2f}" for k, v in wm.items())
              + f" -> 4dwm > unipi > image_bc {'holds' if ordered else 'does not hold'}; 4dwm >= 50 % of "
              f"{ID_ROW} ({means.get(ID_ROW, float('nan')):.2f}): {'met' if half else 'not met'}"]

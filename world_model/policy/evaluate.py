@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +25,7 @@ import numpy as np
 from dataengine.errors import InputError
 
 from .attribution import plan_errors
-from .oracle import record_expert
+from .oracle import record_expert, withheld
 from .recordings import save_rrd, save_video
 from .rollout import Planned, rollout
 from .table4 import task_entry
@@ -146,7 +146,7 @@ def _episode(env, oracle, row: Row, task: str, e: int, cfg: EvalConfig):
     if row.planner is None:
         return rollout(env, oracle, policy, rng, keep_frames=keep)
     futures = Planned(row.planner, seed=(cfg.seed * 100_000 + e) * 1_000, replan=cfg.replan)
-    return rollout(env, replace(oracle, states=[]), policy, rng, keep_frames=keep, futures=futures)
+    return rollout(env, withheld(oracle), policy, rng, keep_frames=keep, futures=futures)
 
 
 def _check_rows(policies: list, tasks: list[str], names: list[str]) -> None:

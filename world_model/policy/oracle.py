@@ -12,7 +12,7 @@ state's, never a future's); proprioception (`robot`) stays None, as a predicted 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -46,3 +46,20 @@ def record_expert(task: str, seed: int, cameras: list[str], height: int, width: 
               for t in frames]
     return OracleEpisode(task, int(seed), int(ep.extra["attempt_seed"]), ep.instruction, states,
                          np.asarray(ep.action[frames[:-1]], np.float32))
+
+
+class WithheldStates(list):
+    """An oracle's states where a planned rollout must not look: any read is an error, so a planned
+    row can never act on (or count) the expert's keyframes by mistake."""
+
+    def _read(self, *args, **kwargs):
+        raise RuntimeError("an oracle state was read in a world-model (planned) rollout; its future keyframes "
+                           "must come from the world model alone")
+
+    __getitem__ = __iter__ = __len__ = __contains__ = __reversed__ = _read
+
+
+def withheld(oracle: OracleEpisode) -> OracleEpisode:
+    """The oracle as a planned rollout gets it: the scene seed, instruction and expert's actions'
+    count stay; its states are withheld (WithheldStates)."""
+    return replace(oracle, states=WithheldStates())

@@ -5,24 +5,14 @@ plan against the oracle's keyframes."""
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 
 from world_model.policy.attribution import plan_errors
+from world_model.policy.oracle import withheld
 from world_model.policy.rollout import Planned, rollout
 
 TASK, SEED, SIZE = "pick_and_place", 900_000_001, 64
-
-
-class Withheld(list):
-    """An oracle's states that fail the test when anything reads them."""
-
-    def _read(self, *args, **kwargs):
-        raise AssertionError("a planned rollout read an oracle state")
-
-    __getitem__ = __iter__ = __len__ = __contains__ = _read
 
 
 class ExpertLookup:
@@ -74,7 +64,7 @@ def scene():
 
 def _run(env, oracle, planner=None, replan=False):
     futures = None if planner is None else Planned(planner, seed=7_000, replan=replan)
-    shown = oracle if planner is None else replace(oracle, states=Withheld())
+    shown = oracle if planner is None else withheld(oracle)      # any read of its states raises
     return rollout(env, shown, ExpertLookup(oracle), np.random.default_rng(0), keep_frames=True, futures=futures)
 
 
@@ -87,6 +77,17 @@ def test_the_oracles_keyframes_as_a_plan_reproduce_the_oracle_rollout_exactly(sc
     assert len(planned.frames) == len(base.frames)
     assert all(np.array_equal(a, b) for a, b in zip(planned.frames, base.frames))
     assert len(planned.plans) == 1             # planned once, after reset (the paper)
+
+
+def test_withheld_states_cannot_be_read(scene):
+    oracle, env = scene
+    hidden = withheld(oracle)
+    for read in (lambda s: s[1], len, list, lambda s: oracle.states[0] in s):
+        with pytest.raises(RuntimeError, match="oracle state was read"):
+            read(hidden.states)
+    with pytest.raises(RuntimeError, match="oracle state was read"):       # the oracle path on it
+        rollout(env, hidden, ExpertLookup(oracle), np.random.default_rng(0))
+    assert hidden.attempt_seed == oracle.attempt_seed and len(hidden.actions) == len(oracle.actions)
 
 
 def test_a_wrong_plan_fails(scene):
