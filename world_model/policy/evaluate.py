@@ -123,9 +123,7 @@ def evaluate(policies: list, cfg: EvalConfig, planners: list | None = None) -> R
                 seconds[row.name] += time.perf_counter() - t0
                 wins[row.name].append(r.success)
                 if row.planner is not None:
-                    res.attribution.setdefault(row.name, {}).setdefault(task, []).append(
-                        {"seed": oracle.attempt_seed, "success": r.success, "actions": r.actions,
-                         **plan_errors(r.plans[0], oracle.states, row.planner.frames)})
+                    res.attribution.setdefault(row.name, {}).setdefault(task, []).append(_attribution(oracle, row, r))
                 _save(cfg, row.name, task, e, r)
             done += 1
             if cfg.progress:
@@ -136,6 +134,12 @@ def evaluate(policies: list, cfg: EvalConfig, planners: list | None = None) -> R
     if cfg.progress:
         print(file=sys.stderr)
     return res
+
+
+def _attribution(oracle, row: Row, r) -> dict:
+    """A planned episode's entry: its outcome and its first plan's errors (attribution.py)."""
+    return {"seed": oracle.attempt_seed, "success": r.success, "actions": r.actions,
+            **plan_errors(r.plans[0], oracle.states, row.planner.frames)}
 
 
 def _episode(env, oracle, row: Row, task: str, e: int, cfg: EvalConfig):
