@@ -30,7 +30,7 @@ LATEST = "latest"
 STEP_NAME = re.compile(r"step-(\d{6,12})")
 MAX_CONFIG_BYTES = 16 << 20      # config.json: a model description (a policy's per-task ranges)
 MAX_STATE_BYTES = 64 << 20       # state.json: a policy run keeps its loss history there
-_TEMPORARY = re.compile(r"\.step-\d+\.(\d+)\.tmp")
+_TEMPORARY = re.compile(r"\..+\.(\d+)\.tmp")     # save_checkpoint's folders, atomic_write_bytes' files
 
 
 def save_checkpoint(run: Path, step: int, tensors: dict[str, dict], config: dict, state: dict) -> Path:
@@ -60,13 +60,18 @@ def save_checkpoint(run: Path, step: int, tensors: dict[str, dict], config: dict
 
 
 def remove_temporaries(run: Path) -> list[Path]:
-    """Remove the temporary checkpoint folders other processes left in RUN/checkpoints (a run
-    killed inside a write); call it holding the run's lock (run_lock.py), so none is being written."""
-    root = Path(run) / "checkpoints"
-    gone = [p for p in (root.iterdir() if root.is_dir() else [])
-            if (m := _TEMPORARY.fullmatch(p.name)) and int(m.group(1)) != os.getpid()]
-    for p in gone:
-        shutil.rmtree(p, ignore_errors=True)
+    """Remove the temporaries other processes left in RUN and RUN/checkpoints (a run killed inside
+    a checkpoint or metadata write); call it holding the run's lock (run_lock.py), so that none of
+    them is being written."""
+    gone = []
+    for root in (Path(run), Path(run) / "checkpoints"):
+        for p in (root.iterdir() if root.is_dir() else []):
+            if (m := _TEMPORARY.fullmatch(p.name)) and int(m.group(1)) != os.getpid():
+                if p.is_dir():
+                    shutil.rmtree(p, ignore_errors=True)
+                else:
+                    p.unlink(missing_ok=True)
+                gone.append(p)
     return gone
 
 

@@ -45,10 +45,12 @@ def check_run_folder(out: Path, spec: dict, resume: bool) -> None:
     without a checkpoint holds no run yet (a training that failed before its first checkpoint,
     on bad data say, must not refuse the same command again)."""
     saved = Path(out) / "train_config.json"
-    if not saved.is_file() or not has_checkpoint(out):
+    if not has_checkpoint(out):
         return
     if not resume:
         raise InputError(f"{out}: holds a training run; pass --resume to continue it or choose another --out")
+    if not saved.is_file():
+        return          # checkpoints without the record: resume checks them against the model itself
     try:
         recorded = read_json(saved)
     except InputError as exc:

@@ -223,11 +223,13 @@ def test_resume_cleans_what_a_killed_run_left(built_dataset, trained_run, tmp_pa
     tmp = run / "checkpoints" / f".step-000003.{pid}.tmp"
     tmp.mkdir()
     (tmp / "model.safetensors").write_bytes(b"\0" * 1000)
+    stale_json = run / f".train_config.json.{pid}.tmp"          # atomic_write_bytes' temporary
+    stale_json.write_text("{")
     with open(run / "metrics.jsonl", "a") as f:
         f.write(json.dumps({"step": 3, "loss": 0.5}) + '\n{"step": 4, "lo')
     (run / ".lock").write_text(json.dumps({"pid": pid, "host": os.uname().nodename}))
     train(_data_of(trained_run), run, CFG, max_steps=3, resume=True, progress=False)
-    assert not tmp.exists()
+    assert not tmp.exists() and not stale_json.exists()
     assert metric_steps(run) == [1, 2, 3]
     assert f"taking over the lock of process PID {pid}" in capsys.readouterr().err
 
@@ -265,3 +267,11 @@ def test_a_run_sigkilled_inside_a_checkpoint_write_leaves_nothing_the_next_run_k
     assert [r["step"] for r in rows] == [1, 2] and metric_steps(run) == [1, 2]
     assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["latest", "step-000001", "step-000002"]
     assert f"taking over the lock of process PID {proc.pid}" in capsys.readouterr().err
+
+
+def test_checkpoints_without_their_record_are_not_trained_over(trained_run, built_dataset, tmp_path):
+    run = copy_run(trained_run, tmp_path / "run")
+    (run / "train_config.json").unlink()
+    with pytest.raises(InputError, match="holds a training run; pass --resume"):
+        train(str(built_dataset), run, CFG, max_steps=3, progress=False)
+    assert latest_checkpoint(run).name == "step-000002"

@@ -15,7 +15,7 @@ class EstimatorSection(Strict):
     height: int = Field(ge=1, le=4096)
     width: int = Field(ge=1, le=4096)
     batch_size: int = Field(ge=1, le=1 << 20)
-    channels: int = Field(ge=1, le=512)          # 512: about 90M weights, 0.4 GB in fp32
+    channels: int = Field(ge=1, le=512)          # 512: 120M weights, 0.5 GB in fp32
     lr: float = Finite(gt=0)
     seed: int = Field(0, ge=0, lt=2**63)
 
