@@ -275,3 +275,10 @@ def test_checkpoints_without_their_record_are_not_trained_over(trained_run, buil
     with pytest.raises(InputError, match="holds a training run; pass --resume"):
         train(str(built_dataset), run, CFG, max_steps=3, progress=False)
     assert latest_checkpoint(run).name == "step-000002"
+
+
+def test_out_under_a_regular_file_is_a_named_error_before_the_work(built_dataset, tmp_path):
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(InputError, match="notes.txt/run: cannot hold a run folder"):
+        train(str(built_dataset), tmp_path / "notes.txt" / "run", CFG, max_steps=1, progress=False)
+    assert (tmp_path / "notes.txt").read_text() == "mine"
