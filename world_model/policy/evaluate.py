@@ -92,6 +92,10 @@ def table_rows(policies: list, planners: list, replan: bool = False) -> list[Row
                              f"(it predicts {', '.join(planner.modalities)}; an RGB-DN world model drives "
                              "pointnet_id, which needs depth; an RGB-only one drives image_id)")
         rows += [Row(planned_row_name(p, planner, replan), p, planner) for p in pairs]
+    names = [r.name for r in rows]
+    for r in rows:          # several world models of one kind: each row also names its run folder
+        if r.planner is not None and names.count(r.name) > 1:
+            r.name = f"{r.name} [{r.planner.run.name}]"
     return rows
 
 

@@ -97,3 +97,19 @@ def test_a_keyframe_model_that_learnt_nothing_plans_the_present(pick_demos, tmp_
         assert np.abs(v.rgb.astype(int) - now.views["front"].rgb).max() <= 1 and s.hand is None
     again = load_planner(tmp_path / "wm", steps=2).plan(now, "place the block on the marked spot", seed=3)   # sampled anew
     assert all(np.array_equal(a.views["front"].depth, b.views["front"].depth) for a, b in zip(plan, again))
+
+
+def test_rows_pair_as_the_paper_and_world_models_of_one_kind_are_told_apart(runs, tmp_path):
+    import shutil
+
+    from world_model.policy.evaluate import table_rows
+    from world_model.policy.per_task import load_run
+    from world_model.policy.planner import load_planner
+
+    pn, img = load_run(runs / "pointnet_id"), load_run(runs / "image_id")
+    shutil.copytree(runs / "wm_rgbdn", tmp_path / "other")
+    planners = [load_planner(runs / "wm_rgbdn"), load_planner(runs / "wm_rgb"), load_planner(tmp_path / "other")]
+    rows = table_rows([pn, img], planners, replan=True)
+    assert [r.name for r in rows] == ["keyframe_replay", "pointnet_id (oracle keyframes)", "image_id (oracle keyframes)",
+                                      "4dwm /replan [wm_rgbdn]", "unipi /replan", "4dwm /replan [other]"]
+    assert [r.policy for r in rows[3:]] == [pn, img, pn] and rows[4].planner is planners[1]
