@@ -17,7 +17,9 @@ import torch
 from world_model.diffusion import batches
 from world_model.diffusion import modalities as M
 from world_model.diffusion.sample import Guidance
+from world_model.diffusion.output_checks import check_sampled
 from world_model.diffusion.text import prompt
+from world_model.text_input import check_text
 
 
 @torch.no_grad()
@@ -25,7 +27,8 @@ def predict_geometry(model, schedule, codec, text_encoder, item: dict, seed: int
                      guidance: Guidance = Guidance()) -> dict[str, np.ndarray]:
     """{"depth": relative [T, H, W] (0 = near), "normal": [T, H, W, 3] OpenCV} for a loader item."""
     b = batches.make_batch(batches.collate([item]), codec)
-    text = text_encoder([prompt(item["instruction"], item["embodiment"])])
+    words = [check_text(str(item[f]), f"clip {item.get('key')!r}: {f}") for f in ("instruction", "embodiment")]
+    text = text_encoder([prompt(*words)])
     sched = schedule.scheduler()
     sched.set_timesteps(steps or schedule.sample_steps)
     gen = torch.Generator().manual_seed(seed)
@@ -42,6 +45,7 @@ def predict_geometry(model, schedule, codec, text_encoder, item: dict, seed: int
         x = sched.step(pred, t, x, generator=gen).prev_sample
     x[:, :, :C] = known[:, :, :C]
     video = batches.decode(codec, x + first if schedule.residual else x)
+    check_sampled(video[:, :, :3], item["rgb"][:1], f"clip {item.get('key')!r}, seed {seed}")
     return {"depth": M.image_to_relative_depth(video[:, :, 3:6])[0, :, 0].numpy().astype(np.float64),
             "normal": M.image_to_normals(video[:, :, 6:9])[0].permute(0, 2, 3, 1).numpy()}
 
