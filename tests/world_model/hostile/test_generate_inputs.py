@@ -115,14 +115,12 @@ def test_instruction_bytes_that_are_not_utf8_are_refused_at_parse_time(tmp_path,
     assert "argument --instruction" in err and "byte 0xff, not UTF-8" in err and "Traceback" not in err
 
 
-@pytest.mark.parametrize("field", ["--instruction", "--embodiment"])
-def test_surrogate_escaped_argv_is_refused(tmp_path, image, capsys, field):
-    argv = _generate(image, tmp_path / "run", tmp_path / "o")
-    argv[argv.index("--instruction") + 1 if field == "--instruction" else len(argv):] = (
-        ["open \udcc3 it", "--run", str(tmp_path / "run"), "--out", str(tmp_path / "o")]
-        if field == "--instruction" else ["--embodiment", "franka\udcff"])
+@pytest.mark.parametrize("extra,field", [(["--instruction", "open \udcc3 it"], "--instruction"),
+                                         (["--embodiment", "franka\udcff"], "--embodiment")])
+def test_surrogate_escaped_argv_is_refused(tmp_path, image, capsys, extra, field):
+    """What Python makes of argv bytes that are not UTF-8 (surrogateescape), given in-process."""
     with pytest.raises(SystemExit) as exc:
-        main(argv)
+        main([*_generate(image, tmp_path / "run", tmp_path / "o"), *extra])   # the last value wins
     assert exc.value.code == 2 and f"argument {field}" in capsys.readouterr().err
 
 
