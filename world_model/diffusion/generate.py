@@ -76,6 +76,11 @@ def load_run(run: Path, weights: str = "ema"):
     return model.eval(), Schedule(rc.train.objective), codec, text, train_cfg, ckpt
 
 
+def load_pipeline(run: Path) -> TesserActPipeline:
+    """The run (or released folder) as a TesserActPipeline (pipeline.py)."""
+    return TesserActPipeline.from_loaded(load_run(run), run)
+
+
 def run_modalities(train_cfg: dict) -> tuple[str, ...]:
     """What a run learnt (runs from before the option learnt all three)."""
     return tuple(train_cfg.get("modalities", batches.MODALITIES))
@@ -106,7 +111,7 @@ def generate(run: Path, image: Path, instruction: str, out: Path, embodiment: st
     check_request(instruction, embodiment, seed, frames, steps)
     check_new_folder(out, "--out")
     frame = read_first_frame(image, depth, normal, depth_scale)
-    pipe = TesserActPipeline.from_pretrained(run)          # a run or a released folder
+    pipe = load_pipeline(run)                              # a run or a released folder
     cfg, ckpt = pipe.config, pipe.checkpoint
     if layout == "tesseract" and len(run_modalities(cfg)) < 3:
         raise InputError(f"--layout tesseract needs depth and normals; {run} predicts "

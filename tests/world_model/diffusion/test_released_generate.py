@@ -84,8 +84,11 @@ def test_a_missing_part_is_named(released, first_png, tmp_path, capsys):
     assert is_released_folder(partial) and not is_released_folder(tmp_path)
 
 
-def test_the_pipeline_object(released):
+def test_the_pipeline_object(released, tmp_path):
+    from world_model.diffusion.generate import load_pipeline
+
     pipe = TesserActPipeline.from_pretrained(released)
+    assert load_pipeline(released).checkpoint == pipe.checkpoint
     assert pipe.schedule.as_released and pipe.schedule.sampler == "dpm"
     assert released_parts(released).transformer == released / "transformer"
     image = np.full((32, 32, 3), 120, np.uint8)
@@ -106,6 +109,8 @@ def test_the_pipeline_object(released):
 
     with pytest.raises(InputError, match="depth: expected finite float"):
         pipe(image, "push", depth=np.zeros((8, 8), np.float32))
+    with pytest.raises(InputError, match="load_pipeline"):
+        TesserActPipeline.from_pretrained(tmp_path)
 
 
 def test_sample_verb_takes_a_released_folder(released, built_dataset, tmp_path):
