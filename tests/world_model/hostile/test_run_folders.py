@@ -371,3 +371,21 @@ def test_untouched_pointe_and_estimator_runs_load(tmp_path):
 
     assert PointESampler(_pointe_run(tmp_path / "pointe")).cfg.points == 16
     assert FrameEstimator(_estimator_run(tmp_path / "fe")).cfg.channels == 4
+
+
+def test_the_typed_sections_know_every_field_the_writers_write():
+    """A field added to a config dataclass without its bound would make every new run unloadable."""
+    from dataclasses import fields
+
+    from world_model.diffusion import run_config as wm
+    from world_model.diffusion.model import ModelConfig
+    from world_model.eval.baselines.frame_estimator import FrameEstimatorConfig
+    from world_model.eval.baselines.frame_estimator_config import EstimatorSection
+    from world_model.pointe import run_config as pe
+    from world_model.pointe.model import PointEConfig
+    from world_model.pointe.train import PointETrainConfig
+
+    pairs = [(TrainConfig, wm.TrainSection), (ModelConfig, wm.ModelSection), (PointEConfig, pe.ModelSection),
+             (PointETrainConfig, pe.TrainSection), (FrameEstimatorConfig, EstimatorSection)]
+    for written, typed in pairs:
+        assert {f.name for f in fields(written)} == set(typed.model_fields), (written, typed)
