@@ -389,3 +389,9 @@ def test_the_typed_sections_know_every_field_the_writers_write():
              (PointETrainConfig, pe.TrainSection), (FrameEstimatorConfig, EstimatorSection)]
     for written, typed in pairs:
         assert {f.name for f in fields(written)} == set(typed.model_fields), (written, typed)
+    from world_model.policy.protocol import MODELS
+    from world_model.policy.run_config import PolicySection
+
+    for cls, _ in MODELS.values():      # what model_kwargs takes from a policy config
+        code = cls.__init__.__code__
+        assert set(code.co_varnames[1:code.co_argcount]) <= set(PolicySection.model_fields), cls
