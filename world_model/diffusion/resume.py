@@ -43,6 +43,13 @@ class ParamGroup(Strict):
     betas: tuple[float, float]
     eps: float = Finite(gt=0)
     weight_decay: float = Finite(ge=0)
+    amsgrad: bool = False                 # AdamW's flags: a truthy string would change what step() does
+    maximize: bool = False
+    capturable: bool = False
+    differentiable: bool = False
+    decoupled_weight_decay: bool = True
+    foreach: bool | None = None
+    fused: bool | None = None
 
     @model_validator(mode="after")
     def _plain_extras(self):

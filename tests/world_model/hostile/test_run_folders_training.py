@@ -55,9 +55,9 @@ def _rewrite(path: Path, change) -> None:
 
 
 def _other_model(folder: Path) -> None:
-    from world_model.diffusion.model import RGBDNTransformer, get_preset
-
     from safetensors.torch import save_file
+
+    from world_model.diffusion.model import RGBDNTransformer, get_preset
 
     other = RGBDNTransformer(get_preset("tiny", **{**MODEL, "layers": 2}))
     save_file({k: v.contiguous() for k, v in other.state_dict().items()}, str(folder / "model.safetensors"))
@@ -99,6 +99,9 @@ DAMAGE = {
     "optimizer-meta-params-renamed": (
         lambda f: edit_json(f / "state.json", lambda s: s["optimizer_meta"]["param_groups"][0].update(params=["a.b"])),
         "state.json", "param_groups name other parameters"),
+    "optimizer-meta-amsgrad-string": (
+        lambda f: edit_json(f / "state.json", lambda s: s["optimizer_meta"]["param_groups"][0].update(amsgrad="yes")),
+        "state.json", "optimizer_meta.param_groups[0].amsgrad"),
     "optimizer-meta-lr-string": (
         lambda f: edit_json(f / "state.json", lambda s: s["optimizer_meta"]["param_groups"][0].update(lr="fast")),
         "state.json", "optimizer_meta.param_groups[0].lr"),
