@@ -44,6 +44,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="with --world-model: sampling steps (default the run's schedule's, 50)")
     p.add_argument("--wm-no-guidance", action="store_true",
                    help="with --world-model: one pass per sampling step (s_text = s_image = 1)")
+    p.add_argument("--wm-whole-frames", action="store_true",
+                   help="with --world-model: the predicted frames as they are (resized to the observation), "
+                        "not the observation itself where the model predicts no change (predicted_states.py)")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -74,15 +77,16 @@ PLANNED_NOTE = ("future keyframes predicted by the keyframe world model from the
 def _planners(args) -> list:
     """The --world-model runs as planners (checked before any episode); --replan/--wm-* need them."""
     if not args.world_model:
-        if args.replan or args.wm_steps is not None or args.wm_no_guidance:
-            raise InputError("--replan, --wm-steps and --wm-no-guidance go with --world-model WM_RUN")
+        if args.replan or args.wm_steps is not None or args.wm_no_guidance or args.wm_whole_frames:
+            raise InputError("--replan, --wm-steps, --wm-no-guidance and --wm-whole-frames go with "
+                             "--world-model WM_RUN")
         return []
     from world_model.diffusion.sample import Guidance
 
     from .planner import load_planner
 
     guidance = Guidance(1.0, 1.0) if args.wm_no_guidance else Guidance()
-    return [load_planner(r, args.wm_steps, guidance) for r in args.world_model]
+    return [load_planner(r, args.wm_steps, guidance, keep_static=not args.wm_whole_frames) for r in args.world_model]
 
 
 def _check_outputs(args) -> None:

@@ -41,6 +41,7 @@ class WorldModelPlanner:
     checkpoint: str
     steps: int | None = None          # sampling steps (None: the schedule's default, 50)
     guidance: object = None           # sample.Guidance (None: the release's scales)
+    keep_static: bool = True          # predicted_states: the observation where the model predicts no change
 
     @property
     def modalities(self) -> tuple[str, ...]:
@@ -58,7 +59,8 @@ class WorldModelPlanner:
 
     def describe(self) -> dict:
         return {"run": str(self.run), "checkpoint": self.checkpoint, "modalities": list(self.modalities),
-                "frames": self.frames, "steps": self.steps or self.schedule.sample_steps}
+                "frames": self.frames, "steps": self.steps or self.schedule.sample_steps,
+                "keep_static": self.keep_static}
 
     def plan(self, now: State, instruction: str, seed: int) -> list[State]:
         """F - 1 predicted future states of `now`'s cameras (the same seed: the same plan). The last
@@ -92,10 +94,10 @@ class WorldModelPlanner:
         rgb = M.image_to_rgb(video[:, :, :3]).permute(0, 1, 3, 4, 2).numpy()
         rel = M.image_to_relative_depth(video[:, :, 3:6])[:, :, 0].numpy() if self.has_depth else None
         views = {cam: PredictedView(rgb[k], None if rel is None else rel[k]) for k, cam in enumerate(now.views)}
-        return predicted_states(views, now)
+        return predicted_states(views, now, self.keep_static)
 
 
-def load_planner(run: Path, steps: int | None = None, guidance=None) -> WorldModelPlanner:
+def load_planner(run: Path, steps: int | None = None, guidance=None, keep_static: bool = True) -> WorldModelPlanner:
     """A keyframe world-model run (world-model train DATA --keyframes) as a planner; InputError
     naming the run when it was not trained on keyframe clips (its frames would be evenly spaced
     over the episode, not the keyframes an inverse dynamics policy acts on)."""
@@ -106,4 +108,5 @@ def load_planner(run: Path, steps: int | None = None, guidance=None) -> WorldMod
         raise InputError(f"{run}: not a keyframe world model ({ckpt / 'config.json'}: train.keyframes is not "
                          "true); train one with `world-model train DATA --keyframes --out WM_RUN`")
     model.requires_grad_(False)
-    return WorldModelPlanner(Path(run), model, schedule, codec, text, train_cfg, ckpt.name, steps, guidance)
+    return WorldModelPlanner(Path(run), model, schedule, codec, text, train_cfg, ckpt.name, steps, guidance,
+                             keep_static)

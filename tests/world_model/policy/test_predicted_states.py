@@ -74,3 +74,24 @@ def test_rgb_only_predictions_have_no_cloud_and_missing_cameras_are_refused():
         predicted_states({"wrist": pred}, now)
     with pytest.raises(InputError, match="at least 2"):
         predicted_states({"front": PredictedView(pred.rgb[:1], None)}, now)
+
+
+def test_keep_static_takes_the_observation_where_nothing_is_predicted_to_change():
+    now = _observed(8, 8)
+    d = now.views["front"].depth
+    rel0 = np.tile(np.linspace(0.0, 1.0, 4, dtype=np.float32), (4, 1))       # at the model's 4x4
+    rel1 = rel0.copy()
+    rel1[1, 2] = 0.0                                                          # one model pixel moves nearer
+    rgb = np.full((2, 4, 4, 3), 100, np.uint8)
+    rgb[1, 3, 0] = 200                                                        # one pixel changes colour only
+    pred = PredictedView(rgb, np.stack([rel0, rel1]))
+    (whole,) = predicted_states({"front": pred}, now)
+    (kept,) = predicted_states({"front": pred}, now, keep_static=True)
+    changed = np.zeros((8, 8), bool)
+    changed[2:4, 4:6] = changed[6:8, 0:2] = True                              # each model pixel is 2x2 here
+    v = kept.views["front"]
+    assert np.array_equal(v.depth[~changed], d[~changed])                     # the observation, exactly
+    assert np.array_equal(v.rgb[~changed], now.views["front"].rgb[~changed])
+    assert np.array_equal(v.depth[changed], whole.views["front"].depth[changed])   # the prediction there
+    assert np.array_equal(v.rgb[changed], whole.views["front"].rgb[changed])
+    assert not np.array_equal(whole.views["front"].depth, d)                 # without it: the resized prediction
