@@ -5,9 +5,9 @@ against the run folders' recorded seeds); the expert is run for it once (oracle.
 policy, plus the replay of the expert's own keyframe actions, acts in a fresh `reset` of that
 scene. The inverse dynamics models get the oracle's future keyframes (ground truth, not the world
 model's predictions; their rows say "oracle"), and, given keyframe world models (`planners`,
-planner.py), also the world model's predicted keyframes: one more row per inverse dynamics policy
-and world model it can act on (pointnet_id needs predicted depth), named `4dwm` (an RGB-DN world
-model + pointnet_id) and `unipi` (an RGB-only one + image_id) as the paper's Table 4 does. A
+planner.py), also the world model's predicted keyframes: one more row per pairing of a world model
+and an inverse dynamics policy (table_rows), named `4dwm` (an RGB-DN world model + pointnet_id) and
+`unipi` (an RGB-only one + image_id) as the paper's Table 4 does. A
 planned row's rollout gets the oracle with its states withheld (only the scene seed and the
 instruction remain); after the rollout its plan is scored against the oracle's keyframes
 (attribution.py).
