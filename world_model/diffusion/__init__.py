@@ -1,6 +1,7 @@
 """The RGB-DN video diffusion world model (paper Sec. 4.1-4.2; docs/world_model.md).
 
 model.py (the transformer and its presets) · released.py (the released checkpoint layout) ·
+pipeline.py (TesserActPipeline; released folders wherever a run goes) ·
 codec.py (pixel unshuffle, CogVideoX VAE) · modalities.py (depth/normal images and back) ·
 text.py (prompts, MiniLM, T5) · schedule.py (objectives) · batches.py (items to model inputs) ·
 train.py (the loop) · train_cli.py (`world-model train`) · train_state.py (optimizer state and

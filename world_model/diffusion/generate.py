@@ -1,4 +1,5 @@
-"""`world-model generate`: an RGB-DN video from a first frame and an instruction, with a trained run.
+"""`world-model generate`: an RGB-DN video from a first frame and an instruction, with a trained run
+(or a released TesserAct / CogVideoX-5b-I2V folder: pipeline.py, sampled as released).
 
     world-model generate --image first.png --instruction "open the drawer" --run RUN --out DIR
                          [--depth D.npy|D.png [--depth-scale M]] [--normal N.npy]
@@ -186,7 +187,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--image", required=True, type=Path, help="the first frame (PNG/JPEG, at most 4096 px a side)")
     p.add_argument("--instruction", required=True, type=B.text, help="what the robot should do")
-    p.add_argument("--run", required=True, type=Path, help="a training run folder (world-model train)")
+    p.add_argument("--run", required=True, type=Path, help="a training run folder (world-model train), or a "
+                   "released TesserAct / CogVideoX-5b-I2V folder with vae/, text_encoder/, tokenizer/ (pipeline.py)")
     p.add_argument("--out", required=True, type=Path, help="output dataset folder (new or empty)")
     p.add_argument("--embodiment", default="franka_panda", type=B.text, help="robot (the prompt's robot name)")
     p.add_argument("--depth", type=Path, help="first frame's depth: 8/16-bit PNG or .npy [H, W], value x "
