@@ -276,7 +276,7 @@ def train(data, out: Path, cfg: TrainConfig, max_steps: int, resume: bool = Fals
         trainer = _open_run(data, out, cfg, resume, weights, sizes, device)
         return _loop(trainer, cfg, max_steps, progress, max_seconds, rrd)
     except NonFiniteError as exc:
-        kept = latest_checkpoint(out) if lock is not None else None
+        kept = latest_checkpoint(out)          # every rank reads it: each says the same
         raise NonFiniteError(f"{out}: {exc}; training stopped, no checkpoint holds non-finite weights: "
                              + (f"{kept.name} stays the latest checkpoint" if kept else "no checkpoint was written")
                              + f" (check the data: dataengine verify {data})") from None
