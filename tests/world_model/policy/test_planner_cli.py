@@ -113,3 +113,14 @@ def test_rows_pair_as_the_paper_and_world_models_of_one_kind_are_told_apart(runs
     assert [r.name for r in rows] == ["keyframe_replay", "pointnet_id (oracle keyframes)", "image_id (oracle keyframes)",
                                       "4dwm /replan [wm_rgbdn]", "unipi /replan", "4dwm /replan [other]"]
     assert [r.policy for r in rows[3:]] == [pn, img, pn] and rows[4].planner is planners[1]
+
+
+def test_replan_rows_plan_after_every_action(runs, tmp_path, capsys):
+    out = tmp_path / "replan.json"
+    assert main(["policy", "evaluate", str(runs / "pointnet_id"), "--world-model", str(runs / "wm_rgbdn"),
+                 "--replan", "--wm-steps", "1", "--wm-no-guidance", "--tasks", "pick_and_place", "--episodes", "1",
+                 "--json", str(out), "--quiet"]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["replan"] is True and "4dwm /replan" in doc["policies"] and "4dwm" not in doc["policies"]
+    (att,) = doc["attribution"]["4dwm /replan"]["pick_and_place"]
+    assert att["plan_keyframes"] == 4 and 1 <= att["actions"] <= 4
