@@ -96,7 +96,7 @@ def _check_outputs(args) -> None:
 
     if args.json is not None:
         check_json_output(args.json, "--json")
-    runs = [*args.runs, *(r for group in args.ensemble for r in group)]
+    runs = [*args.runs, *(r for group in args.ensemble for r in group), *args.world_model]
     for option, folder in (("--videos", args.videos), ("--rrd", args.rrd)):
         if folder is not None:
             check_owned_folder(folder, option, runs)
