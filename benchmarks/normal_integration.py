@@ -29,7 +29,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from world_model.reconstruct.metrics import made  # noqa: E402
+from world_model.common.metrics import made  # noqa: E402
 from world_model.reconstruct.bini import REFERENCE_SOLVER, bini  # noqa: E402
 from world_model.reconstruct.diligent import OBJECTS, load_object  # noqa: E402
 from world_model.reconstruct.synthetic import procedural_clip  # noqa: E402

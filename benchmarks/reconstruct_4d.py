@@ -30,7 +30,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dataengine.geometry import depth_to_normals  # noqa: E402
-from world_model.reconstruct import metrics as M  # noqa: E402
+from world_model.common import metrics as M  # noqa: E402
 from world_model.reconstruct.pointcloud import frame_points  # noqa: E402
 from world_model.reconstruct.synthetic import corrupt, procedural_clip, pybullet_clip  # noqa: E402
 from world_model.reconstruct.temporal import SOLVER_PAPER, reconstruct_clip  # noqa: E402

@@ -38,7 +38,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dataengine.geometry import depth_to_normals  # noqa: E402
-from world_model.reconstruct import metrics as M  # noqa: E402
+from world_model.common import metrics as M  # noqa: E402
 from world_model.reconstruct.flow import backward_flows  # noqa: E402
 from world_model.reconstruct.near_far import choose_range  # noqa: E402
 from world_model.reconstruct.synthetic import corrupt, pybullet_clip  # noqa: E402

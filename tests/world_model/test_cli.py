@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from world_model.reconstruct import metrics as M
+from world_model.common import metrics as M
 from world_model.cli import main
 from world_model.reconstruct.pointcloud import read_ply
 

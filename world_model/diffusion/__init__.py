@@ -3,7 +3,7 @@
 model.py (the transformer and its presets) · released.py (the released checkpoint layout) ·
 pipeline.py (TesserActPipeline; released folders wherever a run goes) ·
 codec.py (pixel unshuffle, CogVideoX VAE) · modalities.py (depth/normal images and back) ·
-text.py (prompts, MiniLM, T5) · schedule.py (objectives) · batches.py (items to model inputs) ·
+schedule.py (objectives) · batches.py (items to model inputs) ·
 train.py (the loop) · train_cli.py (`world-model train`) · train_state.py (optimizer state and
 run identity in checkpoints) · distributed.py (DDP, FSDP) · curves.py (the --rrd recording) · sample.py (guided sampling) · generate.py and
 sample_clips.py (`world-model generate` / `sample`) · evaluate.py (moving-pixel scores).

@@ -16,7 +16,7 @@ import torch
 from dataengine.errors import InputError
 
 from . import modalities as M
-from .text import prompt
+from world_model.common.text import prompt
 
 MODALITIES = ("rgb", "depth", "normal")
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from world_model.reconstruct import metrics as R
+from world_model.common import metrics as R
 
 from world_model.text_input import check_text
 
@@ -22,7 +22,7 @@ from . import modalities as M
 from .clip_checks import check_finite
 from .output_checks import check_sampled
 from .sample import Guidance, sample
-from .text import prompt
+from world_model.common.text import prompt
 
 MOVING_RGB = 10.0
 MOVING_DEPTH_M = 0.01

@@ -45,7 +45,7 @@ from .output_checks import check_sampled
 from .pipeline import TesserActPipeline
 from .sample import Guidance
 from .schedule import Schedule
-from .text import MiniLMText, T5Text, prompt
+from world_model.common.text import MiniLMText, T5Text, prompt
 
 FOV_DEG = 60.0   # a single image carries no intrinsics: K is assumed (and said so in the sample)
 

@@ -101,7 +101,7 @@ def load_released_run(folder: Path, device="cpu", dtype=torch.float32):
     from .codec import CogVideoXVAE
     from .released import load_released
     from .schedule import Schedule
-    from .text import T5Text
+    from world_model.common.text import T5Text
 
     parts = released_parts(folder)
     model = load_released(parts.transformer, dtype=dtype).to(device).eval()

@@ -378,7 +378,7 @@ def _device(name: str, world: int) -> torch.device:
 
 
 def _text_encoder(mcfg, t5: str | None):
-    from .text import MiniLMText, T5Text
+    from world_model.common.text import MiniLMText, T5Text
 
     text = T5Text(t5, mcfg.max_text_tokens) if t5 else MiniLMText(mcfg.max_text_tokens)
     if text.dim != mcfg.text_dim:

@@ -16,7 +16,7 @@ Metrics over every valid pixel of frames 1.. (frame 0 is given):
 - RGB: PSNR and SSIM (torchmetrics); FVD where fvd.py gives it;
 - depth: predicted depth is relative (0 = near) or disparity (post-hoc Depth Anything); one
   least-squares scale and shift per clip maps it to the clip's metric depth, in depth or in inverse
-  depth (`reconstruct.metrics.align_scale_shift`), then AbsRel, delta1, delta2;
+  depth (`common.metrics.align_scale_shift`), then AbsRel, delta1, delta2;
 - normals: mean and median angle, % under 11.25 degrees;
 - point clouds: Chamfer L1 (m) between the world-frame point clouds back-projected from the aligned
   predicted depth (with --refine bini: from that depth refined by the BiNI reconstruction with the
@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from world_model.reconstruct import metrics as R
+from world_model.common import metrics as R
 
 SYNTHETIC_SOURCES = ("pybullet", "procedural")
 METRICS = ("psnr", "ssim", "abs_rel", "delta1", "delta2", "normal_mean", "normal_median", "normal_11",
@@ -81,7 +81,7 @@ class Baselines:
 
 
 def rgb_scores(pred: np.ndarray, gt: np.ndarray) -> dict[str, float]:
-    """PSNR (reconstruct.metrics.psnr) and SSIM over frames 1.. of uint8 [T, H, W, 3] videos."""
+    """PSNR (common.metrics.psnr) and SSIM over frames 1.. of uint8 [T, H, W, 3] videos."""
     from torchmetrics.functional.image import structural_similarity_index_measure
 
     p = torch.from_numpy(pred[1:]).permute(0, 3, 1, 2).float() / 255

@@ -115,11 +115,11 @@ def render_views(res, views: dict) -> dict:
 
 
 def view_scores(pred: np.ndarray, gt: np.ndarray, coverage: float, lpips) -> dict:
-    """PSNR (reconstruct.metrics.psnr), SSIM (torchmetrics; both over every frame), LPIPS (NaN when
+    """PSNR (common.metrics.psnr), SSIM (torchmetrics; both over every frame), LPIPS (NaN when
     skipped), coverage."""
     from torchmetrics.functional.image import structural_similarity_index_measure
 
-    from world_model.reconstruct.metrics import psnr
+    from world_model.common.metrics import psnr
 
     p = torch.from_numpy(pred).permute(0, 3, 1, 2).float() / 255
     g = torch.from_numpy(gt).permute(0, 3, 1, 2).float() / 255

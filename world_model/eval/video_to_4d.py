@@ -18,7 +18,7 @@ from world_model.diffusion import batches
 from world_model.diffusion import modalities as M
 from world_model.diffusion.sample import Guidance
 from world_model.diffusion.output_checks import check_sampled
-from world_model.diffusion.text import prompt
+from world_model.common.text import prompt
 from world_model.text_input import check_text
 
 

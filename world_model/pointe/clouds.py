@@ -53,7 +53,7 @@ class ClipExample:
 
 
 def example_of(item: dict, text_encoder, frames: int, image_size: int) -> ClipExample:
-    from world_model.diffusion.text import prompt
+    from world_model.common.text import prompt
 
     key = str(item["key"])
     if "depth" not in item or item.get("depth_kind", "metric") != "metric":

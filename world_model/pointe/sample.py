@@ -18,7 +18,7 @@ from .schedule import SAMPLE_STEPS, sample_scheduler
 class PointESampler:
     def __init__(self, run: Path):
         from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint, read_config
-        from world_model.diffusion.text import MiniLMText
+        from world_model.common.text import MiniLMText
 
         from .run_config import expected_tensors, parse_pointe_config
 
@@ -48,7 +48,7 @@ class PointESampler:
     @torch.no_grad()
     def sample(self, item: dict, seed: int = 0, steps: int | None = None) -> list[np.ndarray]:
         """T clouds [n, 3] (world frame, metres) for a loader item's first frame and prompt."""
-        from world_model.diffusion.text import prompt
+        from world_model.common.text import prompt
 
         img = first_image(item["rgb"], self.cfg.image_size)[None]
         text = pooled_text(self.text, [prompt(item["instruction"], item["embodiment"])])

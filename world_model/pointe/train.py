@@ -64,7 +64,7 @@ def train_pointe(data, out: Path, cfg: PointETrainConfig = PointETrainConfig(), 
     from tqdm import tqdm
 
     from dataengine.models.checkpoint import save_checkpoint
-    from world_model.diffusion.text import MiniLMText
+    from world_model.common.text import MiniLMText
 
     out = Path(out)
     if (out / "checkpoints").exists():

@@ -44,7 +44,7 @@ def plan_errors(plan: list[State], oracle_states: list[State], frames: int) -> d
 
 
 def keyframe_errors(pred: State, oracle: State) -> dict:
-    from world_model.reconstruct.metrics import chamfer_l1
+    from world_model.common.metrics import chamfer_l1
 
     a, b = pred.cloud()[:, :3], oracle.cloud()[:, :3]
     chamfer = 1000 * chamfer_l1(a, b) if len(a) and len(b) else None

@@ -77,7 +77,7 @@ class WorldModelPlanner:
         from world_model.diffusion import modalities as M
         from world_model.diffusion.first_frame import frame_item
         from world_model.diffusion.sample import Guidance, sample
-        from world_model.diffusion.text import prompt
+        from world_model.common.text import prompt
 
         size = (int(self.train_cfg["height"]), int(self.train_cfg["width"]))
         items = []

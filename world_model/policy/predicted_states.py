@@ -47,7 +47,7 @@ def fit_metric(relative_first: np.ndarray, measured: np.ndarray) -> tuple[float,
     """(a, b) with a * relative + b ~ measured depth (metres) in least squares over the pixels
     where the measured depth is valid (> 0 and finite); InputError when fewer than two such pixels
     or the relative depth is flat there (no affine map is determined)."""
-    from world_model.reconstruct.metrics import align_scale_shift
+    from world_model.common.metrics import align_scale_shift
 
     ok = np.isfinite(measured) & (measured > 0) & np.isfinite(relative_first)
     if ok.sum() < 2 or np.ptp(relative_first[ok]) < 1e-6:

@@ -1,5 +1,5 @@
 """The instruction as one vector: the offline all-MiniLM-L6-v2 encoder the CPU world-model presets
-use (world_model/diffusion/text.py), mean-pooled over the instruction's tokens (how that model is
+use (world_model/common/text.py), mean-pooled over the instruction's tokens (how that model is
 meant to be used as a sentence embedding). Embeddings are cached per instruction: a task has a
 handful of phrasings, and the policy asks at every keyframe.
 """
@@ -22,7 +22,7 @@ class InstructionEmbedder:
         todo = sorted({s for s in instructions if s not in self._cache})
         if todo:
             if self._encoder is None:
-                from world_model.diffusion.text import MiniLMText
+                from world_model.common.text import MiniLMText
 
                 self._encoder = MiniLMText(MAX_TOKENS)
             tokens = self._encoder(todo)                              # [n, T, 384], zero past the end

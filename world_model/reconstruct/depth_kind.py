@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .metrics import align_scale_shift
+from world_model.common.metrics import align_scale_shift
 
 
 def relative_to_metric(rel: np.ndarray, near: float, far: float) -> np.ndarray:

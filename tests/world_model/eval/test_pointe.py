@@ -46,7 +46,7 @@ def test_pointe_overfits_a_clip_and_sampling_is_deterministic_per_seed(tmp_path)
     from world_model.pointe.model import PointEConfig
     from world_model.pointe.sample import PointESampler
     from world_model.pointe.train import PointETrainConfig, train_pointe
-    from world_model.reconstruct.metrics import chamfer_l1
+    from world_model.common.metrics import chamfer_l1
 
     ex = _example()
     cfg = PointETrainConfig(batch_size=8, lr=3e-3, model=PointEConfig(points=32, width=32, layers=2, heads=2,

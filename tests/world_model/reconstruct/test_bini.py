@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from dataengine.geometry import backproject, intrinsics_from_fov
-from world_model.reconstruct.metrics import made, median_scale
+from world_model.common.metrics import made, median_scale
 from world_model.reconstruct.amg import GridMultigrid, pcg
 from world_model.reconstruct.bini import BiniProblem, bini, solve_bini
 from world_model.reconstruct.diligent import diligent_dir, load_object

@@ -4,7 +4,7 @@ present)."""
 import numpy as np
 import pytest
 
-from world_model.reconstruct.metrics import made
+from world_model.common.metrics import made
 from world_model.reconstruct.bini import REFERENCE_SOLVER, BiniProblem, bini, solve_bini
 from world_model.reconstruct.diligent import diligent_dir, load_object
 

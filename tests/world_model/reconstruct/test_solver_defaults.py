@@ -4,7 +4,7 @@ paper's (SOLVER_PAPER): fewer iterations, the same accuracy."""
 import numpy as np
 import pytest
 
-from world_model.reconstruct import metrics as M
+from world_model.common import metrics as M
 from world_model.reconstruct.synthetic import corrupt, procedural_clip
 from world_model.reconstruct.temporal import SOLVER_PAPER, reconstruct_clip
 

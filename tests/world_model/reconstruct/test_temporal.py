@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from world_model.reconstruct import metrics as M
+from world_model.common import metrics as M
 from world_model.reconstruct.depth_kind import fit_to_reference, relative_to_metric, to_metric
 from world_model.reconstruct.flow import invert_forward_flow, motion_masks, warp_depth
 from world_model.reconstruct.pointcloud import read_ply, write_clip_ply, write_ply

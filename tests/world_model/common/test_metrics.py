@@ -1,9 +1,9 @@
-"""Hand-computed cases for world_model.reconstruct.metrics."""
+"""Hand-computed cases for world_model.common.metrics."""
 
 import numpy as np
 import pytest
 
-from world_model.reconstruct import metrics as M
+from world_model.common import metrics as M
 
 
 def test_abs_rel_hand_computed():

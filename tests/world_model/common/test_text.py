@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from world_model.diffusion.text import MiniLMText, prompt, robot_name
+from world_model.common.text import MiniLMText, prompt, robot_name
 
 
 def test_prompt_uses_readable_robot_names():
