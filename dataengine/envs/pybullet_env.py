@@ -16,6 +16,9 @@ predicates, step by step (ManiSkill / Meta-World / RLBench-wrapper conventions).
   T_world_cam; the robot state (7 joints, 2 fingers, gripper flag), the end effector's measured
   pose `ee_pose` (world <- panda_grasptarget, as the shards store it) and a world-frame point cloud
   of `points` points sampled from all cameras' depth (background beyond `max_range` dropped);
+- `perturb=FACTOR` (camera_jitter, lighting, textures, distractors, object_size): every scene has
+  that randomisation factor beyond its training range (sources/pybullet/perturb.py), the others as
+  the recipe's defaults: Colosseum-style scoring one factor at a time;
 - `info["success"]`: the task's predicate after every step; reward 1.0 on success (sparse), the
   episode terminates on success and truncates after `max_steps`;
 - actions outside `action_space` are clipped to it (`info["action_clipped"]` says so); NaN, inf or
@@ -35,6 +38,7 @@ from .. import geometry
 from ..sources.pybullet import cameras as cams
 from ..sources.pybullet import sim
 from ..sources.pybullet.normals import normals_and_valid
+from ..sources.pybullet.perturb import FACTORS
 from ..sources.pybullet.source import PyBulletSource
 from ..sources.pybullet.tasks import TASKS
 
@@ -48,14 +52,17 @@ class PyBulletTaskEnv(gym.Env):
 
     def __init__(self, task: str, cameras=("front",), height: int = 64, width: int = 64,
                  fps: float = 10.0, max_steps: int = 200, points: int = 1024, max_range: float = 2.5,
-                 normals: str = "depth", render_mode: str | None = None, control: str = "keyframe"):
+                 normals: str = "depth", render_mode: str | None = None, control: str = "keyframe",
+                 perturb: str | None = None):
         if task not in TASKS:
             raise ValueError(f"unknown task {task!r}; known: {', '.join(TASKS)}")
         if control not in CONTROLS:
             raise ValueError(f"control must be one of {CONTROLS}, got {control!r}")
-        self.control = control
+        if perturb is not None and perturb not in FACTORS:
+            raise ValueError(f"unknown perturbation {perturb!r}; known: {', '.join(FACTORS)}")
+        self.control, self.perturb = control, perturb
         self.source = PyBulletSource(PyBulletSource.Params(tasks=[task], cameras=list(cameras), height=height,
-                                                           width=width, fps=fps), name="env")
+                                                           width=width, fps=fps, perturb=perturb), name="env")
         self.task_name, self.camera_names = task, tuple(cameras)
         self.H, self.W, self.max_steps, self.n_points, self.max_range = height, width, max_steps, points, max_range
         self.normal_mode, self.render_mode = normals, render_mode

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-NUM_TEXTURES = 8
+NUM_TEXTURES = 8              # the training patterns; indices NUM_TEXTURES.. are held out (perturb.py)
+NUM_HELDOUT_TEXTURES = 8
 
 
 def cache_dir() -> Path:
@@ -41,14 +42,18 @@ def write_text(suffix: str, text: str) -> str:
 
 
 def texture_path(index: int) -> str:
-    """Path of procedural texture `index % NUM_TEXTURES` (greyscale patterns; colour comes from rgba)."""
+    """Path of procedural texture `index` (greyscale patterns; colour comes from rgba): the training
+    patterns below NUM_TEXTURES, the held-out ones (perturbed scenes) from NUM_TEXTURES on."""
     import cv2
 
-    index %= NUM_TEXTURES
-    img = _texture(index)
+    index %= NUM_TEXTURES + NUM_HELDOUT_TEXTURES
+    if index < NUM_TEXTURES:
+        img, name = _texture(index), f"texture_{index}_v1.png"
+    else:
+        img, name = _heldout_texture(index - NUM_TEXTURES), f"texture_heldout_{index - NUM_TEXTURES}_v1.png"
     ok, buf = cv2.imencode(".png", img)
     assert ok
-    return _write_once(f"texture_{index}_v1.png", buf.tobytes())
+    return _write_once(name, buf.tobytes())
 
 
 def _texture(index: int, size: int = 128) -> np.ndarray:
@@ -65,5 +70,24 @@ def _texture(index: int, size: int = 128) -> np.ndarray:
         g = 0.7 + 0.3 * np.sin(2 * np.pi * (cells * 3 * u + 0.8 * np.sin(6 * v)))
     else:
         g = 0.6 + 0.4 * rng.random((size, size))
+    img = np.clip(g * 255, 0, 255).astype(np.uint8)
+    return np.repeat(img[..., None], 3, axis=-1)
+
+
+def _heldout_texture(index: int, size: int = 128) -> np.ndarray:
+    """Patterns none of _texture's kinds make: dots, rings, diagonal checkers, bricks."""
+    v, u = np.mgrid[0:size, 0:size] / size
+    kind, cells = index % 4, 5 + 3 * (index // 4)
+    fu, fv = (u * cells) % 1 - 0.5, (v * cells) % 1 - 0.5
+    if kind == 0:
+        g = np.where(fu**2 + fv**2 < 0.09, 0.45, 1.0)
+    elif kind == 1:
+        g = 0.7 + 0.3 * np.sign(np.sin(2 * np.pi * cells * np.hypot(u - 0.5, v - 0.5)))
+    elif kind == 2:
+        g = ((np.floor((u + v) * cells) + np.floor((u - v) * cells)) % 2) * 0.45 + 0.55
+    else:
+        row = np.floor(v * cells)
+        mortar = ((v * cells) % 1 < 0.12) | (((u * cells / 2 + 0.5 * (row % 2)) % 1) < 0.06)
+        g = np.where(mortar, 0.5, 0.95)
     img = np.clip(g * 255, 0, 255).astype(np.uint8)
     return np.repeat(img[..., None], 3, axis=-1)

@@ -16,6 +16,7 @@ from . import sim
 from .controller import Runner
 from .distractors import add_distractors
 from .keyframes import keyframe_positions, select_frames, waypoint_snapshots
+from .perturb import heldout_textures, perturbed_randomization
 from .randomization import Randomization, sample_appearance
 from .render import CameraRender
 from .robot import STATE_NAMES, Panda
@@ -52,7 +53,11 @@ class PyBulletParams(SourceParams):
     # one's expert noise apart (0: the noise seed as without it).
     scene_seed: int | None = Field(None, ge=0, le=2**31)
     noise_seed: int = Field(0, ge=0)
-    identity_neutral_defaults: ClassVar[tuple[str, ...]] = ("expert_noise_m", "scene_seed", "noise_seed")
+    # Perturbed scenes (perturb.py): one randomisation factor beyond its training range, e.g. for a
+    # held-out set of scenes that differ from the training scenes in that factor alone.
+    perturb: Literal["camera_jitter", "lighting", "textures", "distractors", "object_size"] | None = None
+    identity_neutral_defaults: ClassVar[tuple[str, ...]] = ("expert_noise_m", "scene_seed", "noise_seed",
+                                                            "perturb")
     # "geometry": analytic per primitive, z-buffer differences on the robot's mesh links;
     # "geometry_raycast": the same with ray casts on mesh links (slow); "raycast": every pixel ray
     # cast (slow reference); "depth": geometry.depth_to_normals everywhere; "none": no normals
@@ -125,24 +130,27 @@ class PyBulletSource:
 
     def build_world(self, cid, task_name, seed) -> World:
         p = self.params
+        rand = perturbed_randomization(p.randomization, p.perturb)
         rng = np.random.default_rng(seed)
         sim.reset(cid)
         scene = Scene(cid)
-        look = sample_appearance(rng, p.randomization)
+        look = sample_appearance(rng, rand)
+        if p.perturb == "textures":
+            look = heldout_textures(look)
         build_environment(scene, look)
         robot = Panda(cid, scene)
-        task = TASKS[task_name](cid, scene, robot, rng, p.randomization)
+        task = TASKS[task_name](cid, scene, robot, rng, rand)
         task.build()
-        add_distractors(task, rng, p.randomization)
-        camera_specs = self._camera_specs(rng)
+        add_distractors(task, rng, rand)
+        camera_specs = self._camera_specs(rng, rand)
         steps = max(1, int(round(sim.SIM_HZ / p.fps)))
         run = Runner(cid, scene, robot, steps, on_step=task.on_step)
         instruction = task.instructions[int(rng.integers(len(task.instructions)))]
         return World(cid=cid, task_name=task_name, scene=scene, robot=robot, task=task, run=run,
                      look=look, cameras=camera_specs, instruction=instruction)
 
-    def _camera_specs(self, rng) -> list[cams.CameraSpec]:
-        p, r = self.params, self.params.randomization
+    def _camera_specs(self, rng, r: Randomization) -> list[cams.CameraSpec]:
+        p = self.params
         K, proj = cams.intrinsics(p.width, p.height, p.fov_deg)
         out = []
         for name in cams.CAMERA_NAMES:      # fixed order: jitter draws do not depend on the selection
