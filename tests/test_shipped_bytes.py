@@ -34,9 +34,10 @@ def test_shipped_recipe_bytes_unchanged(name, tmp_path):
     assert _build(name, tmp_path / name) == expected
 
 
-@pytest.mark.parametrize("name", ["quickstart", "procedural", "pybullet_4d", "pybullet_suite", "real_videos"])
+@pytest.mark.parametrize("name", ["quickstart", "procedural", "pybullet_4d", "pybullet_suite", "real_videos",
+                                  "world_model"])
 def test_shipped_recipe_identity_unchanged(name):
-    """Every shipped recipe (the suite and real videos too, too slow to build here) keeps its
+    """Every shipped recipe (the suite, real videos and world_model too, too slow to build here) keeps its
     hash: a new source parameter whose default fills into resolved recipes would change it, so
     existing builds could no longer resume and every sample's provenance would change."""
     from dataengine.recipe import load_recipe

@@ -63,8 +63,9 @@ def test_camera_jitter_scales_the_same_draw():
 
 
 def _world_nominal_cameras():
-    src = PyBulletSource(PyBulletParams(tasks=["pick_and_place"], cameras=["front", "left_shoulder"], height=16,
-                                        width=16, randomization=Randomization(camera_jitter=False)), "t")
+    params = PyBulletParams(tasks=["pick_and_place"], cameras=["front", "left_shoulder"], height=16, width=16,
+                            randomization=Randomization(camera_jitter=False))
+    src = PyBulletSource(params, "t")
     return [c.T_static[:3, 3] for c in src.build_world(sim.client(), "pick_and_place", SEED).cameras]
 
 
