@@ -34,7 +34,7 @@ def _resolve(node: ast.ImportFrom, here: str, is_pkg: bool) -> str:
 # Modules that import by name (importlib), each with the module-level table holding the names:
 # those names are imports too. dataengine.plugins imports what pyproject's entry points and
 # DATAENGINE_PLUGINS name at run time (plug-ins, third-party by design): not read here.
-NAME_TABLES = {"world_model.cli": "VERBS"}
+NAME_TABLES = {"world_model.cli": "VERBS", "dataengine.api": "SURFACE"}
 NAMES_FROM_ENTRY_POINTS = {"dataengine.plugins"}
 
 

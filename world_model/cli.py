@@ -17,7 +17,7 @@ import argparse
 import os
 import sys
 
-from dataengine.errors import DataEngineError
+from dataengine.api import DataEngineError
 
 # verb -> (module with add_arguments/run, help); modules are imported only when their verb runs
 VERBS = {

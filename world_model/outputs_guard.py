@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 MAX_REPLACED_JSON = 64 << 20      # an earlier --json output is read back to check it is JSON
 ANCESTORS_CHECKED = 3             # shards and checkpoints sit at most this deep in their folder

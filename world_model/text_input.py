@@ -5,7 +5,7 @@ they are refused first, by name, as is text longer than any prompt."""
 
 from __future__ import annotations
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 MAX_TEXT_CHARS = 4096     # the model reads 226 tokens at most; a prompt is a sentence
 

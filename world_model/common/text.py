@@ -16,7 +16,7 @@ from pathlib import Path
 
 import torch
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 ROBOT_NAMES = {"franka_panda": "Franka Emika Panda", "google_robot": "Google Robot", "widowx": "WidowX",
                "procedural_sphere": "sphere"}
@@ -81,7 +81,7 @@ class T5Text(_HFText):
     def __init__(self, folder: str | Path, max_tokens: int = 226, device="cpu", dtype=torch.float32):
         from transformers import AutoTokenizer, T5EncoderModel
 
-        from dataengine.models.weights import check_folder, folder_identity
+        from dataengine.api import check_folder, folder_identity
 
         root = check_folder(folder, "T5 text encoder", subfolders=("text_encoder", "tokenizer")) \
             if (Path(folder) / "text_encoder").is_dir() else check_folder(folder, "T5 text encoder")

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import torch
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 from . import modalities as M
 from world_model.common.text import prompt

@@ -15,7 +15,7 @@ import warnings
 
 import torch
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 ARRAYS = ("rgb", "depth", "normal")
 

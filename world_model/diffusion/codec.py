@@ -17,8 +17,7 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 
-from dataengine.errors import InputError
-from dataengine.models.weights import check_folder
+from dataengine.api import InputError, check_folder
 
 
 class PixelUnshuffle:

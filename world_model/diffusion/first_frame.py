@@ -21,9 +21,7 @@ import cv2
 import numpy as np
 import torch
 
-from dataengine.errors import InputError
-from dataengine.image_header import read_image
-from dataengine.sources import given_geometry as G
+from dataengine.api import InputError, given_geometry as G, read_image
 
 DEFAULT_DEPTH_SCALE = 0.001     # metres per stored unit, as annotate's depth_scale
 

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 from world_model.arg_bounds import MAX_FRAMES, MAX_SEED, MAX_STEPS
 from world_model.outputs_guard import check_new_folder
 from world_model.text_input import check_text
@@ -54,7 +54,7 @@ def load_run(run: Path, weights: str = "ema"):
     """(model in eval mode, schedule, codec, text encoder, train config dict, checkpoint folder).
     The run folder is untrusted: its config is checked (run_config.py) and its weights' header
     compared with the model the config describes before anything is built or loaded."""
-    from dataengine.models.checkpoint import latest_checkpoint
+    from dataengine.api import latest_checkpoint
 
     from .pipeline import is_released_folder, load_released_run
     from .run_config import checked_weights
@@ -128,12 +128,12 @@ def generate(run: Path, image: Path, instruction: str, out: Path, embodiment: st
                    "prompt": prompt(instruction, embodiment), "image": image.name,
                    "given": {"depth": depth is not None, "normal": normal is not None},
                    **({"depth_scale_m": depth_scale} if depth is not None else {})}
-    from dataengine.episode_writer import write_episodes
+    from dataengine.api import write_episodes
 
     out = write_episodes([episode], out, "generated", seed=seed, description=description)
     _preview(out / "preview.mp4", episode.cameras[0])
     if layout == "tesseract":
-        from dataengine.sources.rgbdn_video import write_tesseract_episode
+        from dataengine.api import write_tesseract_episode
 
         write_tesseract_episode(out / "tesseract", episode)
     (out / "generation.json").write_text(json.dumps(description, indent=1, sort_keys=True))
@@ -142,8 +142,7 @@ def generate(run: Path, image: Path, instruction: str, out: Path, embodiment: st
 
 def _episode(video: torch.Tensor, instruction: str, embodiment: str, name: str, H: int, W: int,
              modalities=batches.MODALITIES):
-    from dataengine.episode import CameraClip, Episode
-    from dataengine.geometry import intrinsics_from_fov
+    from dataengine.api import CameraClip, Episode, intrinsics_from_fov
 
     rgb = M.image_to_rgb(video[None, :, :3])[0].permute(0, 2, 3, 1).numpy()
     rel = M.image_to_relative_depth(video[None, :, 3:6])[0, :, 0].numpy().astype(np.float32)
@@ -166,8 +165,7 @@ def _preview(path: Path, cam) -> None:
     mp4v, OpenCV's own encoder."""
     import cv2
 
-    from dataengine.colour import normals_to_rgb
-    from dataengine.geometry import normals_to_opengl
+    from dataengine.api import normals_to_opengl, normals_to_rgb
 
     T, H, W = cam.rgb.shape[:3]
     panels = 1 + (cam.depth is not None) + (cam.normal is not None)     # an RGB-only run: RGB alone

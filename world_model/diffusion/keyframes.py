@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from torch.utils.data import IterableDataset
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 KEYFRAME_LIMIT = 13          # the paper's maximum frame length of a keyframe sequence
 NOT_PER_FRAME = ("K",)       # arrays of an item that do not follow the frame axis

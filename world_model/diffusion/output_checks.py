@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import torch
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 
 def check_sampled(video: torch.Tensor, first: torch.Tensor, where: str) -> None:

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 from . import batches
 from . import modalities as M

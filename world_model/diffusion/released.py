@@ -31,8 +31,7 @@ from pathlib import Path
 
 import torch
 
-from dataengine.errors import InputError
-from dataengine.models.weights import check_folder
+from dataengine.api import InputError, check_folder
 
 from .model import ModelConfig, RGBDNTransformer
 
@@ -135,7 +134,7 @@ def save_released(model: RGBDNTransformer, folder: str | Path, dtype: torch.dtyp
     name first; the config is written last, so a folder with a config is complete."""
     from safetensors.torch import save
 
-    from dataengine.shards import atomic_write_bytes
+    from dataengine.api import atomic_write_bytes
 
     root = Path(folder)
     root.mkdir(parents=True, exist_ok=True)

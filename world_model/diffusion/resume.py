@@ -17,16 +17,8 @@ from pathlib import Path
 import torch
 from pydantic import ConfigDict, Field, model_validator
 
-from dataengine.errors import InputError
-from dataengine.models.checkpoint import (
-    checkpoint_folders,
-    latest_checkpoint,
-    load_checkpoint,
-    read_config,
-    step_of,
-)
-from dataengine.models.safetensors_header import TensorEntry, entries_of
-from dataengine.models.typed_config import Finite, Strict, validate
+from dataengine.api import (Finite, InputError, Strict, TensorEntry, checkpoint_folders, entries_of,
+                            latest_checkpoint, load_checkpoint, read_config, step_of, validate)
 
 from .train_state import unflatten_optimizer
 
@@ -137,7 +129,7 @@ def read_point(folder: Path, model: torch.nn.Module, gen: torch.Generator) -> Re
 
 
 def _read_state(path: Path):
-    from dataengine.models.checkpoint import MAX_STATE_BYTES, read_json
+    from dataengine.api import MAX_STATE_BYTES, read_json
 
     if not path.is_file():
         raise InputError(f"{path}: missing (a checkpoint holds its step and optimizer metadata there)")

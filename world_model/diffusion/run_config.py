@@ -21,9 +21,7 @@ from typing import Annotated, Literal, Union
 
 from pydantic import Field
 
-from dataengine.errors import InputError
-from dataengine.models.safetensors_header import TensorEntry, entries_of
-from dataengine.models.typed_config import Finite, SafeName, Strict, validate
+from dataengine.api import Finite, InputError, SafeName, Strict, TensorEntry, entries_of, validate
 
 from .model import ModelConfig
 
@@ -167,7 +165,7 @@ def checked_weights(ckpt: Path, weights: str = "ema"):
     """(checked config, ModelConfig, the `weights` state dict, the train section as stored) of a
     checkpoint folder: config first, then the safetensors header against the model it describes,
     then the tensors, which must be finite."""
-    from dataengine.models.checkpoint import load_checkpoint, read_config
+    from dataengine.api import load_checkpoint, read_config
 
     if weights not in ("model", "ema"):
         raise ValueError(f"weights must be 'model' or 'ema', got {weights!r}")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 from world_model.arg_bounds import MAX_SEED, distinct
 from world_model.outputs_guard import check_new_folder
 
@@ -28,7 +28,7 @@ def sample_clips(run: Path, data: str, out: Path, keys=None, samples: int | None
                  split: str | None = None, seeds=(0,), steps: int | None = None,
                  guidance: Guidance = Guidance()) -> Path:
     from dataengine import open_dataset
-    from dataengine.episode_writer import write_episodes
+    from dataengine.api import write_episodes
 
     check_new_folder(out, "--out")             # before the sampling, not after it
     seeds = distinct(list(seeds), "--seeds")
@@ -58,7 +58,7 @@ def sample_clips(run: Path, data: str, out: Path, keys=None, samples: int | None
 
 
 def _episode(item: dict, pred: dict, seed: int):
-    from dataengine.episode import CameraClip, Episode
+    from dataengine.api import CameraClip, Episode
 
     T = pred["rgb"].shape[0]
     pose = np.repeat(item["T_world_cam"][:1].numpy().astype(np.float64), T, axis=0)

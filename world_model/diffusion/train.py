@@ -26,10 +26,7 @@ from pathlib import Path
 
 import torch
 
-from dataengine.errors import InputError
-from dataengine.models.checkpoint import save_checkpoint
-from dataengine.shards import atomic_write_bytes
-from dataengine.models.run_lock import RunLock
+from dataengine.api import InputError, RunLock, atomic_write_bytes, save_checkpoint
 
 from . import batches
 from . import distributed as D
@@ -135,7 +132,7 @@ class Trainer:
         """The train split of DATA, or a weighted mixture of several (dataengine.mixture): each
         member at its own size and frame count (`sizes`: (H, W, frames) per member or None)."""
         from dataengine import open_dataset
-        from dataengine.mixture import open_mixture
+        from dataengine.api import open_mixture
 
         paths = [self.data] if isinstance(self.data, str) else list(self.data)
         sizes = self.sizes or [None] * len(paths)
@@ -265,7 +262,7 @@ def train(data, out: Path, cfg: TrainConfig, max_steps: int, resume: bool = Fals
     mixed with `weights` (sampling rates), each member at `sizes[i]` = (H, W, frames) or the
     config's size when None. Rank 0 holds RUN's lock (run_lock.py) throughout: a second training
     into the same folder is an InputError naming the first's PID."""
-    from dataengine.models.checkpoint import latest_checkpoint, remove_temporaries
+    from dataengine.api import latest_checkpoint, remove_temporaries
 
     out = Path(out)
     lock = RunLock(out) if int(os.environ.get("RANK", "0")) == 0 else None
@@ -367,7 +364,7 @@ def _check_config(cfg: TrainConfig) -> None:
 
 def _device(name: str, world: int) -> torch.device:
     """The training device; under torchrun "auto" and "cuda" mean this process's GPU (LOCAL_RANK)."""
-    from dataengine.models.device import resolve_device
+    from dataengine.api import resolve_device
 
     device = resolve_device(name, "world-model train --device")
     if device.type == "cuda" and device.index is None and world > 1:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 from . import batches
 from .distributed import PARALLEL

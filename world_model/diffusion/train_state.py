@@ -13,9 +13,7 @@ from pathlib import Path
 
 import torch
 
-from dataengine.errors import InputError
-from dataengine.models.checkpoint import LATEST, checkpoint_folders, read_json
-from dataengine.shards import atomic_write_bytes
+from dataengine.api import InputError, LATEST, atomic_write_bytes, checkpoint_folders, read_json
 
 
 def flatten_optimizer(opt_state: dict) -> tuple[dict[str, torch.Tensor], dict]:

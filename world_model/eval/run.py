@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 from .fvd import summary_line as fvd_line
 
@@ -103,7 +103,7 @@ def check_outputs(args) -> None:
 def _write_json(path: Path, result: dict) -> None:
     """Under a temporary name, then renamed: a killed run never leaves half a JSON. NaN and inf
     (a metric without moving pixels or metric depth) become null, and `nulls` says how many."""
-    from dataengine.shards import atomic_write_bytes
+    from dataengine.api import atomic_write_bytes
 
     doc, count = finite_json(result)
     if count:
@@ -149,7 +149,7 @@ def write_report(folder: Path, result: dict, videos: list) -> None:
 def _side_by_side(path: Path, pred: dict, truth: dict) -> None:
     import cv2
 
-    from dataengine.colour import normals_to_rgb
+    from dataengine.api import normals_to_rgb
 
     T, H, W = truth["rgb"].shape[:3]
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 4.0, (3 * W, 2 * H))

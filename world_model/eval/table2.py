@@ -60,7 +60,7 @@ class Baselines:
     def build(cls, rgb_only=None, estimator=None, depth_weights=None, normal_weights=None, pointe=None,
               refine=None, device: str = "cpu") -> "Baselines":
         """From the command's options: run folders, estimator folders, "bini" or None."""
-        from dataengine.errors import InputError
+        from dataengine.api import InputError
 
         if rgb_only is None and (estimator or depth_weights or normal_weights):
             raise InputError("--estimator, --depth-weights and --normal-weights go with --rgb-only RUN")
@@ -116,7 +116,7 @@ def normal_scores(pred: np.ndarray, gt: np.ndarray) -> dict[str, float]:
 def point_cloud(depth: np.ndarray, valid: np.ndarray, K: np.ndarray, poses: np.ndarray,
                 rng: np.random.Generator, frames=None) -> np.ndarray:
     """World-frame points of frames 1.. (or of `frames`), at most POINTS_PER_FRAME per frame."""
-    from dataengine import geometry
+    from dataengine.api import geometry
 
     out = []
     for t in (range(1, depth.shape[0]) if frames is None else frames):
@@ -275,7 +275,7 @@ def evaluate_table2(run: Path, data: str, split: str | None = "val", samples_per
     from tqdm import tqdm
 
     from dataengine import open_dataset
-    from dataengine.errors import InputError
+    from dataengine.api import InputError
     from world_model.diffusion.clip_checks import check_clip
     from world_model.diffusion.evaluate import predict
     from world_model.diffusion.generate import load_run, run_modalities

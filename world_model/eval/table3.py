@@ -34,7 +34,7 @@ import time
 import numpy as np
 import torch
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 from .render import splat
 
@@ -69,7 +69,7 @@ def _arrays(item: dict) -> dict:
 
 def static_estimate(src: dict) -> dict:
     """The offline estimators-only path: frame 0's depth for every frame, normals from it."""
-    from dataengine.geometry import depth_to_normals
+    from dataengine.api import depth_to_normals
 
     T = src["rgb"].shape[0]
     normal = depth_to_normals(src["depth"][0], src["K"]).astype(np.float64)

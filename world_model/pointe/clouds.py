@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 
 def cloud_frames(clip_frames: int, frames: int) -> np.ndarray:
@@ -22,7 +22,7 @@ def cloud_frames(clip_frames: int, frames: int) -> np.ndarray:
 
 def world_clouds(depth: np.ndarray, K: np.ndarray, poses: np.ndarray, frames: np.ndarray) -> list[np.ndarray]:
     """World-frame points [N_t, 3] of the valid (depth > 0) pixels of each chosen frame."""
-    from dataengine import geometry
+    from dataengine.api import geometry
 
     out = []
     for t in frames:

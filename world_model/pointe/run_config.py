@@ -8,9 +8,7 @@ from pathlib import Path
 
 from pydantic import Field
 
-from dataengine.errors import InputError
-from dataengine.models.safetensors_header import TensorEntry, entries_of
-from dataengine.models.typed_config import Finite, Strict, validate
+from dataengine.api import Finite, InputError, Strict, TensorEntry, entries_of, validate
 
 MAX_TOKENS = 32_768
 MAX_PARAMETERS = 500_000_000

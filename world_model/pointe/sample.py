@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 from .clouds import Normaliser, cloud_frames, first_image, pooled_text
 from .model import PointE4D, PointEConfig
@@ -17,7 +17,7 @@ from .schedule import SAMPLE_STEPS, sample_scheduler
 
 class PointESampler:
     def __init__(self, run: Path):
-        from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint, read_config
+        from dataengine.api import latest_checkpoint, load_checkpoint, read_config
         from world_model.common.text import MiniLMText
 
         from .run_config import expected_tensors, parse_pointe_config

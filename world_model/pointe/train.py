@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 from .clouds import Normaliser, example_of, sample_points
 from .model import PointE4D, PointEConfig
@@ -63,7 +63,7 @@ def train_pointe(data, out: Path, cfg: PointETrainConfig = PointETrainConfig(), 
     """Train on DATA's train split into the run folder OUT (a new folder); returns the metric rows."""
     from tqdm import tqdm
 
-    from dataengine.models.checkpoint import save_checkpoint
+    from dataengine.api import save_checkpoint
     from world_model.common.text import MiniLMText
 
     out = Path(out)

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 from .states import State, View
 

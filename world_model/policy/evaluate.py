@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 from .attribution import plan_errors
 from .oracle import record_expert, withheld
@@ -104,7 +104,7 @@ def evaluate(policies: list, cfg: EvalConfig, planners: list | None = None) -> R
     one per (inverse dynamics policy, world model) pairing of `planners` (table_rows)."""
     import gymnasium as gym
 
-    import dataengine.envs  # noqa: F401  (registers the ids)
+    from dataengine.api import ENV_IDS  # noqa: F401  (importing it registers the environments' ids)
 
     view = _common_view(policies)
     rows = table_rows(policies, planners or [], cfg.replan)

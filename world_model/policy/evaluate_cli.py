@@ -13,8 +13,7 @@ import argparse
 import json
 from pathlib import Path
 
-from dataengine.errors import InputError
-from dataengine.shards import atomic_write_bytes
+from dataengine.api import InputError, atomic_write_bytes
 from world_model.arg_bounds import MAX_STEPS, int_in
 
 from .evaluate import ORACLE_NOTE, EvalConfig, evaluate
@@ -51,7 +50,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _tasks(args, policies) -> list[str]:
-    from dataengine.sources.pybullet.tasks import TASKS
+    from dataengine.api import TASKS
 
     tasks = args.tasks or sorted({t for p in policies for t in p.config.get("tasks", [])})
     unknown = [t for t in tasks if t not in TASKS]

@@ -32,7 +32,7 @@ class OracleEpisode:
 def record_expert(task: str, seed: int, cameras: list[str], height: int, width: int) -> OracleEpisode:
     """Run the expert for `seed` and keep its first frame and keyframes as states (every frame is
     recorded, max_frames=1000, so the keyframes are the expert's own and not a subsample's)."""
-    from dataengine.sources.pybullet import PyBulletSource
+    from dataengine.api import PyBulletSource
 
     params = PyBulletSource.Params(tasks=[task], cameras=list(cameras), height=height, width=width,
                                    max_frames=1000, normals="none", segmentation=False)

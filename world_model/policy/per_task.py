@@ -11,8 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from dataengine.errors import InputError
-from dataengine.models.checkpoint import latest_checkpoint
+from dataengine.api import InputError, latest_checkpoint
 
 from .run_folder import LoadedPolicy, load_policy
 from .text import InstructionEmbedder

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 from .predicted_states import PredictedView, predicted_states
 from .states import State

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 from .states import State, View
 

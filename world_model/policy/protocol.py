@@ -14,7 +14,7 @@ from typing import Protocol
 import numpy as np
 import torch
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 from . import image_bc, image_id, pointnet
 from .states import State

@@ -8,8 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataengine.codecs import encode_h264
-from dataengine.shards import atomic_write_bytes
+from dataengine.api import atomic_write_bytes, encode_h264
 
 
 def save_video(path: Path, frames: list[np.ndarray], fps: float) -> Path:

@@ -14,9 +14,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field
 
-from dataengine.errors import InputError
-from dataengine.models.safetensors_header import TensorEntry, entries_of
-from dataengine.models.typed_config import Finite, SafeName, Strict, validate
+from dataengine.api import Finite, InputError, SafeName, Strict, TensorEntry, entries_of, validate
 
 MAX_PARAMETERS = 500_000_000     # 2 GB in fp32; the paper-sized PointNet has under 10M
 MAX_SIDE = 1024
@@ -81,7 +79,7 @@ def parse_policy_config(config, where: Path | str) -> PolicyRunConfig:
 
 def _check_cameras(rc: PolicyRunConfig, where: str) -> None:
     try:
-        from dataengine.sources.pybullet.cameras import CAMERA_NAMES
+        from dataengine.api import CAMERA_NAMES
     except ImportError:           # no PyBullet here: the names are plain names, nothing renders them
         return
     unknown = [c for c in [*rc.cameras, rc.policy.camera] if c is not None and c not in CAMERA_NAMES]

@@ -12,9 +12,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dataengine.errors import InputError
-from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint, read_config, save_checkpoint
-from dataengine.shards import atomic_write_bytes
+from dataengine.api import (InputError, atomic_write_bytes, latest_checkpoint, load_checkpoint, read_config,
+                            save_checkpoint)
 
 from .actions import ActionCodec
 from .protocol import PolicyModel, make_policy, policy_name

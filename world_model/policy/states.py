@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dataengine import geometry
+from dataengine.api import geometry
 
 # world-frame box kept (metres): the table top (z = 0) with a margin, up to above the robot's reach
 TABLE_TOP_Z = 0.0
@@ -117,7 +117,7 @@ def cache_changes(pairs: list[tuple[State, State]], progress: bool = False) -> N
 def gripper_closed_now(states: list[State]) -> np.ndarray:
     """[B, 1] float32: 1 where the robot's gripper is closed in each state (its proprioception's last
     entry); InputError for a state without proprioception (a model that reads it needs it)."""
-    from dataengine.errors import InputError
+    from dataengine.api import InputError
 
     out = []
     for i, s in enumerate(states):
@@ -132,7 +132,7 @@ def hand_now(states: list[State]) -> np.ndarray:
     """[B, 9] float32: each state's hand pose, its position in the network's cloud units and the
     first two columns of its rotation (the 6-D representation actions.py regresses); InputError for
     a state without it (a model that reads it needs the dataset's or observation's `ee_pose`)."""
-    from dataengine.errors import InputError
+    from dataengine.api import InputError
 
     out = []
     for i, s in enumerate(states):

@@ -12,8 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataengine.errors import InputError
-from dataengine.models.seeding import seed_everything
+from dataengine.api import InputError, seed_everything
 
 from .actions import ActionCodec
 from .demos import load_demos

@@ -12,7 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from dataengine.geometry import normals_from_opengl
+from dataengine.api import normals_from_opengl
 
 OBJECTS = ("bear", "buddha", "cat", "cow", "goblet", "harvest", "pot1", "pot2", "reading")
 REPO_ROOT = Path(__file__).resolve().parents[2]

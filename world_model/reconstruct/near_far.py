@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from dataengine.geometry import depth_to_normals, scale_intrinsics
+from dataengine.api import depth_to_normals, scale_intrinsics
 
 from .depth_kind import unit_disparity
 

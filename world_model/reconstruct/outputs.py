@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 SUMMARY = "summary.json"
 # What write_clip leaves in a clip folder, temporaries (".<name>.<pid>.tmp") included.
@@ -40,8 +40,7 @@ def clip_folder(out: Path, key: str) -> Path:
 
 
 def write_clip(out: Path, key: str, res, no_ply: bool, rec=None, fps: float = 10.0) -> None:
-    from dataengine.codecs import encode_npy
-    from dataengine.shards import atomic_write_bytes
+    from dataengine.api import atomic_write_bytes, encode_npy
 
     from .pointcloud import log_rerun, write_clip_ply
 
@@ -57,7 +56,7 @@ def write_clip(out: Path, key: str, res, no_ply: bool, rec=None, fps: float = 10
 
 def clear_previous_run(out: Path) -> None:
     """The earlier run's summary.json goes first, then its clip folders (see the module docstring)."""
-    from dataengine.shards import fsync_dir
+    from dataengine.api import fsync_dir
 
     try:
         for path in [out / SUMMARY, *out.glob(f".{SUMMARY}.*.tmp")]:
@@ -96,6 +95,6 @@ class Summary:
         self._write()
 
     def _write(self) -> None:
-        from dataengine.shards import atomic_write_bytes
+        from dataengine.api import atomic_write_bytes
 
         atomic_write_bytes(self.path, json.dumps(self.data, indent=2).encode())

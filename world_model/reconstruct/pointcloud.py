@@ -6,8 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dataengine.geometry import backproject, transform_points
-from dataengine.shards import atomic_write_bytes
+from dataengine.api import atomic_write_bytes, backproject, transform_points
 
 
 def frame_points(depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray, rgb: np.ndarray,

@@ -26,8 +26,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from dataengine.errors import InputError
-from dataengine.limits import MAX_FRAMES, MAX_IMAGE_SIDE
+from dataengine.api import InputError, MAX_FRAMES, MAX_IMAGE_SIDE
 from world_model.arg_bounds import MAX_METRES
 
 from .frame_select import frame_indices, parse_frames, select
@@ -205,7 +204,7 @@ def _clip_entry(job, res, seconds, rng) -> dict:
 
 def _torch_solver(device: str) -> dict:
     """Solver options for --device, checked before any clip is read."""
-    from dataengine.models.device import resolve_device
+    from dataengine.api import resolve_device
 
     return {"backend": "torch", "device": str(resolve_device(device, f"--device {device}"))}
 

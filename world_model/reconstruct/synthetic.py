@@ -14,8 +14,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from dataengine.geometry import backproject, project, transform_points
-from dataengine.sources import make_source
+from dataengine.api import backproject, make_source, project, transform_points
 
 
 @dataclass

@@ -26,7 +26,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 
 @dataclass(frozen=True)
@@ -110,7 +110,7 @@ def train_frame_estimator(data, out: Path, cfg: FrameEstimatorConfig = FrameEsti
     """Train on DATA's train split; the checkpoint and metrics.jsonl go to the new folder OUT."""
     from tqdm import tqdm
 
-    from dataengine.models.checkpoint import save_checkpoint
+    from dataengine.api import save_checkpoint
 
     out = Path(out)
     if (out / "checkpoints").exists():
@@ -142,8 +142,7 @@ class FrameEstimator:
     """A trained stand-in, loaded from its folder: `estimate(rgb, K)` as the post-hoc path calls it."""
 
     def __init__(self, folder: Path):
-        from dataengine.models.checkpoint import latest_checkpoint, load_checkpoint, read_config
-        from dataengine.models.safetensors_header import entries_of
+        from dataengine.api import entries_of, latest_checkpoint, load_checkpoint, read_config
 
         from .frame_estimator_config import parse_estimator_config
 
@@ -167,7 +166,7 @@ class FrameEstimator:
 
     @torch.no_grad()
     def estimate(self, rgb: np.ndarray, K: np.ndarray) -> dict:
-        from dataengine.estimators.temporal import align_windows, normalise_clip
+        from dataengine.api import align_windows, normalise_clip
 
         d, n = self.net(torch.from_numpy(rgb).permute(0, 3, 1, 2).float() / 127.5 - 1)
         d = d.numpy().astype(np.float64)

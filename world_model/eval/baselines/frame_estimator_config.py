@@ -7,7 +7,7 @@ from pathlib import Path
 
 from pydantic import Field
 
-from dataengine.models.typed_config import Finite, Strict, validate
+from dataengine.api import Finite, Strict, validate
 
 
 class EstimatorSection(Strict):

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 
 def _learned(family: str, folder: str, device: str):
-    from dataengine.estimators import make_estimator
+    from dataengine.api import make_estimator
 
     root = Path(folder)
     if not root.is_dir():
@@ -56,7 +56,7 @@ class PosthocEstimators:
 
 
 def _clip(rgb: np.ndarray, K: np.ndarray):
-    from dataengine.episode import CameraClip
+    from dataengine.api import CameraClip
 
     return CameraClip("predicted", np.ascontiguousarray(rgb), K.astype(np.float64),
                       np.tile(np.eye(4), (rgb.shape[0], 1, 1)))

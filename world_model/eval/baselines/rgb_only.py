@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dataengine.errors import InputError
+from dataengine.api import InputError
 
 
 class RGBOnlyBaseline:
