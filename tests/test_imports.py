@@ -1,8 +1,9 @@
 """The import graph: no cycle between files or between folders (lazy imports inside functions
 count too: a cycle postponed to call time is still a cycle), and `dataengine` never imports
 `world_model`. Imports by name count as well: the `world-model` CLI's verb table names the
-modules it loads with `importlib` (NAME_TABLES). Read from the source with `ast`, so nothing is
-executed."""
+modules it loads with `importlib` (NAME_TABLES). And `world_model` imports dataengine only
+through its public surface (dataengine.api, docs/api.md). Read from the source with `ast`, so
+nothing is executed."""
 
 from __future__ import annotations
 
@@ -171,3 +172,54 @@ def test_benchmarks_import_the_installed_packages():
 def test_cycle_finder_finds_a_hand_made_cycle():
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert find_cycle({"a": {"b"}, "b": set()}) is None
+
+
+# --- world_model builds on dataengine's public surface only -----------------------------------
+# dataengine.api (docs/api.md) and the package's own `__all__` (`open_dataset`): anything else in
+# dataengine may move without world_model noticing it.
+
+def _public_names() -> dict[str, set[str]]:
+    import dataengine
+    import dataengine.api
+
+    return {"dataengine": set(dataengine.__all__) | {"api"}, "dataengine.api": set(dataengine.api.__all__)}
+
+
+def outside_the_surface(source: str, where: str, public: dict[str, set[str]]) -> list[str]:
+    """`where:line: what` for each import of a dataengine module or name outside `public`
+    (module -> names). `import dataengine.x` counts as well as `from dataengine.x import y`; a
+    bare `import dataengine` too (what it reaches through attributes cannot be read here)."""
+    found = []
+    for node in ast.walk(ast.parse(source, where)):
+        if isinstance(node, ast.Import):
+            found += [f"{where}:{node.lineno}: import {a.name}" for a in node.names
+                      if a.name.split(".")[0] == "dataengine" and a.name != "dataengine.api"]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").split(".")[0] == "dataengine":
+            allowed = public.get(node.module, set())
+            found += [f"{where}:{node.lineno}: from {node.module} import {a.name}" for a in node.names
+                      if a.name not in allowed]
+    return found
+
+
+def test_world_model_imports_only_the_public_dataengine_surface():
+    public = _public_names()
+    bad = [line for path in sorted((ROOT / "world_model").rglob("*.py"))
+           for line in outside_the_surface(path.read_text(), str(path.relative_to(ROOT)), public)]
+    assert not bad, "world_model imports dataengine outside dataengine.api (docs/api.md):\n" + "\n".join(bad)
+
+
+def test_surface_check_sees_every_form_of_import():
+    public = {"dataengine": {"open_dataset", "api"}, "dataengine.api": {"InputError", "geometry"}}
+    inside = ("from dataengine.api import InputError, geometry as G\nimport dataengine.api\n"
+              "from dataengine import open_dataset, api\n\ndef f():\n    from dataengine.api import InputError\n")
+    assert outside_the_surface(inside, "ok.py", public) == []
+    outside = {"import dataengine.loader": "import dataengine.loader",
+               "import dataengine": "import dataengine",
+               "import numpy, dataengine.shards as S": "import dataengine.shards",
+               "from dataengine.shards import atomic_write_bytes": "from dataengine.shards import atomic_write_bytes",
+               "from dataengine import geometry": "from dataengine import geometry",
+               "from dataengine.api import read_header": "from dataengine.api import read_header",
+               "def f():\n    from dataengine.errors import InputError": "from dataengine.errors import InputError"}
+    for source, what in outside.items():
+        line = source.count("\n") + 1
+        assert outside_the_surface(source, "bad.py", public) == [f"bad.py:{line}: {what}"], source
