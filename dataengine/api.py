@@ -1,7 +1,8 @@
-"""The public surface of dataengine for the code built on it (world_model, plug-ins, scripts):
-every name here keeps its meaning across changes inside dataengine; anything else in the package
-may move. docs/api.md is the reference; tests/test_imports.py keeps world_model to these names
-and to `dataengine.__all__` (`open_dataset`).
+"""The public surface of dataengine for the code built on it (world_model, scripts): every name
+here keeps its meaning across changes inside dataengine; anything else in the package may move
+(plug-ins implement the interfaces docs/estimators.md and docs/recipes.md describe).
+docs/api.md is the reference; tests/test_imports.py keeps world_model to these names and to
+`dataengine.__all__` (`open_dataset`).
 
 Names are imported on first use (PEP 562), as `dataengine.open_dataset` is: `from dataengine.api
 import InputError` imports dataengine/errors.py alone, not torch, pybullet or gymnasium.
