@@ -13,13 +13,31 @@ text and image CFG scales used for the model's samples (7.5 1.5 as released; 1 1
 
 The data is a built dataset (default: the quickstart recipe, built here if missing) with train and
 val splits. Training uses the train split only; "held-out" is the val split.
+
+    python benchmarks/rgbdn_world_model.py --scaling [--data data/world_model] [--shares 12 96 600]
+                                           [--preset tiny] [--perturb [FACTOR ...]] [--feed] [--json out.json]
+
+--scaling trains the preset with the same budget (--minutes, --max-steps) on the first N training
+episodes of the data for each N in --shares (default 1x, 8x and 50x the quickstart's 12 episodes;
+the data defaults to recipes/world_model.yaml's, built if missing, whose val split is unseen
+scenes), scores each on the same held-out clips against copy-the-first-frame, prints a table and
+writes a plot (--plot, default beside --json). --perturb scores the (largest) model on held-out
+scenes with one PyBullet randomisation factor beyond its training range (perturb.py; all five
+factors when none is named), --perturb-episodes new scenes each. --feed measures training
+throughput end to end (loader with --workers DataLoader workers + batch preparation + step) against
+the step alone on the same batches. --train-config takes TrainConfig overrides as JSON (smaller
+models for tests, other sizes).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import os
+import re
 import resource
+import shutil
 import sys
 import tempfile
 import time
@@ -28,13 +46,19 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from dataengine.errors import DataEngineError, InputError
+from world_model.diffusion import batches as B
 from world_model.diffusion import evaluate as E
 from world_model.diffusion.generate import load_run
 from world_model.diffusion.model import RGBDNTransformer, get_preset
 from world_model.diffusion.sample import Guidance
-from world_model.diffusion.train import TRAIN_PRESETS, train
+from world_model.diffusion.train import TRAIN_PRESETS, TrainConfig, Trainer, train
 
 ROOT = Path(__file__).resolve().parents[1]
+QUICKSTART_EPISODES = 12
+DEFAULT_SHARES = (12, 96, 600)          # 1x, 8x and 50x the quickstart's episodes
+TRAIN_SHARD = re.compile(r"(?:^|/)train-(\d+)-\d+\.tar$")
+METRIC_NAMES = {"psnr": "psnr", "abs_rel": "absrel", "normal_deg": "normal_mean_deg"}
 
 
 def step_timing(preset: str, steps: int = 3, device: str = "cpu") -> dict:
@@ -109,41 +133,382 @@ def evaluate(run: Path, data: str, split: str, clips: int, steps: int, guidance:
 def to_json(timing: list[dict], trained: dict, results: list[dict]) -> dict:
     """The layout of ../shared/notes/contracts.md ("presets", "quality" with `psnr`, `absrel`,
     `normal_mean_deg` per method and split), plus the per-clip rows and the training record."""
-    names = {"psnr": "psnr", "abs_rel": "absrel", "normal_deg": "normal_mean_deg"}
-    quality = {("heldout" if r["split"] == "val" else r["split"]): {
-        who: {names[k]: v for k, v in r[who].items()} for who in ("model", "copy_first_frame")}
-        for r in results}
+    quality = {("heldout" if r["split"] == "val" else r["split"]): named(r) for r in results}
     presets = {r["preset"]: {"step_seconds": r["step_s"], "peak_rss_gb": r["peak_rss_GB"], **r} for r in timing}
     return {"presets": presets, "quality": quality, "training": trained, "evaluation": results}
 
 
-def ensure_data(path: Path) -> str:
+def named(result: dict) -> dict:
+    """{model, copy_first_frame} with the contract's metric names, from one evaluate() result."""
+    return {who: {METRIC_NAMES[k]: v for k, v in result[who].items()} for who in ("model", "copy_first_frame")}
+
+
+def ensure_data(path: Path, recipe: Path = ROOT / "recipes" / "quickstart.yaml") -> str:
     if (path / "manifest.json").is_file():
         return str(path)
     from dataengine.build import build
     from dataengine.recipe import load_recipe
 
-    build(load_recipe(ROOT / "recipes" / "quickstart.yaml"), path, progress=False)
+    print(f"building {recipe.name} into {path} (once)", file=sys.stderr)
+    build(load_recipe(recipe), path, progress=False)
     return str(path)
 
 
-def main() -> int:
+def train_config(preset: str, overrides: str | None) -> TrainConfig:
+    """The preset's TrainConfig, with --train-config's JSON object of field overrides."""
+    if preset not in TRAIN_PRESETS:
+        raise InputError(f"--preset: unknown preset {preset!r}; known: {', '.join(TRAIN_PRESETS)}")
+    if not overrides:
+        return TRAIN_PRESETS[preset]
+    try:
+        fields = json.loads(overrides)
+        if not isinstance(fields, dict):
+            raise TypeError(f"expected a JSON object of TrainConfig fields, got {type(fields).__name__}")
+        return dataclasses.replace(TRAIN_PRESETS[preset], **fields)
+    except (ValueError, TypeError) as exc:
+        raise InputError(f"--train-config: {exc}") from None
+
+
+def train_for_budget(data: str, run: Path, cfg: TrainConfig, minutes: float, max_steps: int) -> dict:
+    """Train until `minutes` of wall clock or `max_steps`, whichever comes first; both are returned."""
+    t0 = time.perf_counter()
+    rows = train(data, run, cfg, max_steps=max_steps, progress=False, max_seconds=minutes * 60)
+    return {"steps": len(rows), "minutes": round((time.perf_counter() - t0) / 60, 2),
+            "budget_minutes": minutes, "budget_steps": max_steps,
+            "first_loss": round(rows[0]["loss"], 4),
+            "last_loss": round(float(np.mean([r["loss"] for r in rows[-20:]])), 4)}
+
+
+# -- data shares (--scaling) ---------------------------------------------------------------------
+def _episodes(entry: dict, cameras: set[str]) -> set[str]:
+    """Episode ids of a manifest shard entry (its keys are <episode id>_<camera>)."""
+    out = set()
+    for key in entry.get("keys") or ():
+        out.add(next((key[: -len(c) - 1] for c in cameras if key.endswith("_" + c)), key))
+    return out
+
+
+def share_folder(data: Path, episodes: int, out: Path) -> dict:
+    """A dataset folder of the first `episodes` training episodes of `data`: its first build tasks'
+    train shards (hard links, or copies across file systems) under a manifest of their own."""
+    from dataengine.manifest import read_manifest
+    from dataengine.shards import atomic_write_bytes
+
+    _, manifest = read_manifest(str(data))
+    cameras = {c for src in manifest.get("sources", {}).values() for c in src.get("params", {}).get("cameras", [])}
+    tasks: dict[int, list[dict]] = {}
+    for entry in manifest["shards"]:
+        m = TRAIN_SHARD.search(entry["path"])
+        if m and entry.get("split") == "train":
+            tasks.setdefault(int(m.group(1)), []).append(entry)
+    kept, seen = [], set()
+    for task in sorted(tasks):
+        if len(seen) >= episodes:
+            break
+        kept += tasks[task]
+        seen |= {e for entry in tasks[task] for e in _episodes(entry, cameras)}
+    if len(seen) < episodes:
+        raise InputError(f"{data}: its train split holds {len(seen)} episodes, fewer than the share of "
+                         f"{episodes} asked for (--shares)")
+    for entry in kept:
+        _link(data / entry["path"], out / entry["path"])
+    samples = sum(e["samples"] for e in kept)
+    sub = {**manifest, "shards": kept, "splits": {"train": samples}, "subset_of": str(data),
+           "totals": {**manifest["totals"], "samples": samples, "shards": len(kept), "episodes": len(seen),
+                      "bytes": sum(e["bytes"] for e in kept)}}
+    atomic_write_bytes(out / "manifest.json", json.dumps(sub, indent=1).encode())
+    return {"episodes": len(seen), "clips": samples}
+
+
+def _link(src: Path, dst: Path) -> None:
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copyfile(src, dst)
+
+
+def scaling(data: str, cfg: TrainConfig, args, guidance: Guidance, tmp: Path) -> tuple[list[dict], Path]:
+    """One row per share: the same preset and budget, scored on the same held-out clips. Returns the
+    rows and the largest share's run folder."""
+    rows, run = [], None
+    for n in args.shares:
+        info = share_folder(Path(data), n, tmp / f"data_{n}")
+        run = tmp / f"run_{n}"
+        trained = train_for_budget(str(tmp / f"data_{n}"), run, cfg, args.minutes, args.max_steps)
+        held = evaluate(run, data, "val", args.clips, args.sample_steps, guidance)
+        rows.append({"share": f"{info['episodes'] / QUICKSTART_EPISODES:.3g}x", "train_episodes": info["episodes"],
+                     "train_clips": info["clips"], "training": trained, "heldout_clips": held["clips"],
+                     "quality": {"heldout": named(held)}})
+        print(f"share {rows[-1]['share']}: {info['episodes']} episodes, {trained['steps']} steps in "
+              f"{trained['minutes']} min", file=sys.stderr)
+    return rows, run
+
+
+def print_scaling(rows: list[dict], cfg: TrainConfig) -> None:
+    print(f"\n{cfg.preset} preset, {cfg.frames}x{cfg.height}x{cfg.width}, batch {cfg.batch_size}; held-out "
+          "(unseen scenes), moving pixels; model / copy-the-first-frame\n")
+    print("| share | train episodes | train clips | steps | minutes | PSNR (dB) | depth AbsRel "
+          "| normal angle (deg) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        q, t = r["quality"]["heldout"], r["training"]
+        cell = lambda m, f: f"{q['model'][m]:{f}} / {q['copy_first_frame'][m]:{f}}"  # noqa: E731
+        print(f"| {r['share']} | {r['train_episodes']} | {r['train_clips']} | {t['steps']} | {t['minutes']} | "
+              f"{cell('psnr', '.2f')} | {cell('absrel', '.3f')} | {cell('normal_mean_deg', '.1f')} |")
+
+
+def plot_scaling(rows: list[dict], path: Path) -> None:
+    """Three panels (PSNR, AbsRel, normal angle) against training episodes (log scale): the model
+    (blue) and copy-the-first-frame (grey), drawn with OpenCV (no plotting library needed)."""
+    import cv2
+
+    from dataengine.shards import atomic_write_bytes
+
+    W, H, pad = 380, 300, 55
+    img = np.full((H, 3 * W, 3), 255, np.uint8)
+    xs = np.log10([max(r["train_episodes"], 1) for r in rows])
+    panels = (("psnr", "PSNR dB (higher better)"), ("absrel", "depth AbsRel (lower better)"),
+              ("normal_mean_deg", "normal deg (lower better)"))
+    for k, (metric, title) in enumerate(panels):
+        series = {who: np.array([r["quality"]["heldout"][who][metric] for r in rows], float)
+                  for who in ("model", "copy_first_frame")}
+        _panel(img[:, k * W:(k + 1) * W], xs, series, title, [r["train_episodes"] for r in rows], pad)
+    ok, buf = cv2.imencode(".png", img)
+    atomic_write_bytes(path, buf.tobytes())
+
+
+def _panel(img, xs, series, title, ticks, pad) -> None:
+    import cv2
+
+    H, W = img.shape[:2]
+    vals = np.concatenate([v[np.isfinite(v)] for v in series.values()] + [np.zeros(0)])
+    lo, hi = (float(vals.min()), float(vals.max())) if len(vals) else (0.0, 1.0)
+    lo, hi = (lo - 0.5, hi + 0.5) if hi - lo < 1e-9 else (lo - 0.08 * (hi - lo), hi + 0.08 * (hi - lo))
+    x0, x1 = (float(xs.min()), float(xs.max())) if len(xs) else (0.0, 1.0)
+    x1 = x1 if x1 > x0 else x0 + 1
+    to_px = lambda x, y: (int(pad + (x - x0) / (x1 - x0) * (W - 2 * pad)),  # noqa: E731
+                          int(H - pad - (y - lo) / (hi - lo) * (H - 2 * pad)))
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    cv2.rectangle(img, (pad, pad), (W - pad, H - pad), (0, 0, 0), 1)
+    cv2.putText(img, title, (pad - 30, pad - 20), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    for y in (lo, hi):
+        cv2.putText(img, f"{y:.3g}", (2, to_px(x0, y)[1] + 4), font, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
+    for x, t in zip(xs, ticks):
+        cv2.putText(img, str(t), (to_px(x, lo)[0] - 10, H - pad + 18), font, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, "training episodes", (W // 2 - 55, H - 12), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    for who, colour in (("copy_first_frame", (150, 150, 150)), ("model", (200, 80, 0))):
+        pts = [to_px(x, y) for x, y in zip(xs, series[who]) if np.isfinite(y)]
+        for a, b in zip(pts, pts[1:]):
+            cv2.line(img, a, b, colour, 2, cv2.LINE_AA)
+        for q in pts:
+            cv2.circle(img, q, 4, colour, -1, cv2.LINE_AA)
+
+
+# -- perturbed held-out scenes (--perturb) -------------------------------------------------------
+PERTURB_SEED_OFFSET = 1_000_003        # the perturbed scenes' recipe seed: scenes no training clip shows
+
+
+def perturbed_recipe(recipe: Path, factor: str | None, episodes: int):
+    """The recipe's PyBullet sources with `factor` beyond its training range (None: as trained), on
+    `episodes` new scenes each, all held out (split val)."""
+    from dataengine.recipe import load_recipe, parse_recipe
+
+    data = load_recipe(recipe).model_dump(mode="json")
+    sources = [s for s in data["sources"] if s["type"] == "pybullet"]
+    if not sources:
+        raise InputError(f"{recipe}: --perturb needs a recipe with a pybullet source")
+    for s in sources:
+        s["episodes"] = episodes
+        if factor is not None:
+            s["params"]["perturb"] = factor
+    data.update(name=f"{data['name']}_perturb_{factor or 'none'}", seed=data["seed"] + PERTURB_SEED_OFFSET,
+                sources=sources, annotators=[], splits={"val": 1.0})
+    return parse_recipe(data, f"{recipe} (perturb {factor or 'none'})")
+
+
+def perturbed_quality(run: Path, args, guidance: Guidance) -> dict:
+    """Held-out quality per perturbation factor ("none": new scenes within the training ranges)."""
+    from dataengine.build import build
+
+    out = {}
+    for factor in [None, *args.perturb]:
+        name = factor or "none"
+        folder = args.perturb_data / name
+        if not (folder / "manifest.json").is_file():
+            build(perturbed_recipe(args.recipe, factor, args.perturb_episodes), folder, progress=False)
+        res = evaluate(run, str(folder), "val", args.clips, args.sample_steps, guidance)
+        out[name] = {**named(res), "clips": res["clips"]}
+    return out
+
+
+def print_perturbed(per: dict) -> None:
+    print("\nheld-out scenes per perturbed factor (moving pixels; model / copy-the-first-frame)\n")
+    print("| factor | clips | PSNR (dB) | depth AbsRel | normal angle (deg) |")
+    print("|---|---|---|---|---|")
+    for name, q in per.items():
+        cell = lambda m, f: f"{q['model'][m]:{f}} / {q['copy_first_frame'][m]:{f}}"  # noqa: E731
+        print(f"| {name} | {q['clips']} | {cell('psnr', '.2f')} | {cell('absrel', '.3f')} | "
+              f"{cell('normal_mean_deg', '.1f')} |")
+
+
+# -- the loader keeps the model fed (--feed) -----------------------------------------------------
+def _loader_batches(trainer: Trainer, workers: int):
+    """Training batches as Trainer.batches makes them, through a DataLoader with `workers` workers."""
+    from torch.utils.data import DataLoader
+
+    ds, epoch = trainer.dataset(), 0
+    while True:
+        ds.set_epoch(epoch)
+        loader = DataLoader(ds, batch_size=None, num_workers=workers,
+                            multiprocessing_context="forkserver" if workers else None)
+        yield from B.bucket_batches(loader, trainer.cfg.batch_size, trainer.cfg.modalities)
+        epoch += 1
+
+
+def _prepared(trainer: Trainer, batch: dict) -> tuple:
+    """Everything Trainer.loss computes before the model (latents, noise, timesteps, text), so the
+    model's step can be timed alone on the same batch."""
+    b = B.make_batch(batch, trainer.codec, trainer.gen, augment=True)
+    x0 = b.z - b.first if trainer.schedule.residual else b.z
+    noise = torch.randn(x0.shape, generator=trainer.gen)
+    t = torch.randint(0, trainer.schedule.train_steps, (x0.shape[0],), generator=trainer.gen)
+    x_t = trainer.schedule.noisy(trainer.sched, x0, noise, t)
+    target = trainer.schedule.target(trainer.sched, x0, noise, t)
+    dev = trainer.device
+    return (B.model_input(x_t, b.cond).to(dev), trainer.text(b.prompts).to(dev), t.to(dev), target.to(dev),
+            b.mask.to(dev))
+
+
+def _model_step(trainer: Trainer, prepared: tuple) -> None:
+    x, text, t, target, mask = prepared
+    with torch.autocast(trainer.device.type, dtype=torch.bfloat16, enabled=trainer.cfg.precision == "bf16"):
+        pred = trainer.net(x, text, t)
+    per = (pred.float() - target).square().unflatten(2, (3, -1)).mean(dim=(1, 3, 4, 5))
+    trainer.update((per * mask).sum() / mask.sum().clamp_min(1))
+
+
+def feed_rate(data: str, cfg: TrainConfig, workers: int, steps: int, tmp: Path) -> dict:
+    """samples/s end to end (loader + batch preparation + step) and of the step alone on the same
+    batches (prepared beforehand), after one warm-up step each."""
+    trainer = Trainer(data, tmp / f"feed_{workers}", cfg, device="cpu")
+    it = _loader_batches(trainer, workers)
+    loss, _, _ = trainer.loss(next(it))               # warm-up: workers start, first shards open
+    trainer.update(loss)
+    kept, t0 = [], time.perf_counter()
+    for _ in range(steps):
+        kept.append(next(it))
+        loss, _, _ = trainer.loss(kept[-1])
+        trainer.update(loss)
+    end_to_end = time.perf_counter() - t0
+    prepared = [_prepared(trainer, b) for b in kept]
+    _model_step(trainer, prepared[0])
+    t0 = time.perf_counter()
+    for p in prepared:
+        _model_step(trainer, p)
+    alone = time.perf_counter() - t0
+    n = steps * cfg.batch_size
+    return {"workers": workers, "steps": steps, "batch": cfg.batch_size,
+            "end_to_end_samples_per_s": round(n / end_to_end, 3), "model_only_samples_per_s": round(n / alone, 3),
+            "ratio": round(alone / end_to_end, 3), "torch_threads": torch.get_num_threads()}
+
+
+def print_feed(rows: list[dict], cfg: TrainConfig) -> None:
+    print(f"\ntraining throughput, {cfg.preset} preset ({cfg.frames}x{cfg.height}x{cfg.width}, batch "
+          f"{cfg.batch_size}), same batches\n")
+    print("| DataLoader workers | steps | end to end (samples/s) | step alone (samples/s) | end to end / alone |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['workers']} | {r['steps']} | {r['end_to_end_samples_per_s']} | "
+              f"{r['model_only_samples_per_s']} | {r['ratio']:.2f} |")
+
+
+# -- command line --------------------------------------------------------------------------------
+def parse_args(argv=None) -> argparse.Namespace:
+    from dataengine.sources.pybullet.perturb import FACTORS
+
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", type=Path, default=ROOT / "data" / "quickstart")
-    ap.add_argument("--minutes", type=float, default=10.0, help="training wall-clock budget")
+    ap.add_argument("--data", type=Path, help="a built dataset (default: data/quickstart; data/world_model "
+                    "with --scaling), built from --recipe if missing")
+    ap.add_argument("--recipe", type=Path, help="the data's recipe (default: recipes/quickstart.yaml; "
+                    "recipes/world_model.yaml with --scaling)")
+    ap.add_argument("--minutes", type=float, default=10.0, help="training wall-clock budget (per share)")
     ap.add_argument("--clips", type=int, default=8, help="clips evaluated per split")
-    ap.add_argument("--max-steps", type=int, default=10**9, help="training step budget")
+    ap.add_argument("--max-steps", type=int, default=10**9, help="training step budget (per share)")
     ap.add_argument("--guidance", type=float, nargs=2, default=[7.5, 1.5], metavar=("TEXT", "IMAGE"))
     ap.add_argument("--sample-steps", type=int, default=25)
     ap.add_argument("--presets", nargs="+", default=["tiny", "small"],
                     help="presets to time (paper: 5B parameters, a GPU with ~80 GB; not a CPU preset)")
     ap.add_argument("--device", default="cpu", help="where the step timing runs (cuda for the paper preset)")
     ap.add_argument("--skip-quality", action="store_true", help="step timing only (e.g. on a GPU machine)")
+    ap.add_argument("--preset", default="tiny", help="the preset trained for quality (and --scaling, --feed)")
+    ap.add_argument("--train-config", help="JSON object of TrainConfig overrides, e.g. '{\"batch_size\": 2}'")
+    ap.add_argument("--scaling", action="store_true", help="train on growing shares of the data (--shares)")
+    ap.add_argument("--shares", type=int, nargs="+", default=list(DEFAULT_SHARES),
+                    help="training episodes per share (default: 1x, 8x, 50x the quickstart's 12)")
+    ap.add_argument("--plot", type=Path, help="the scaling plot (default: beside --json, .png)")
+    ap.add_argument("--perturb", nargs="*", choices=sorted(FACTORS), metavar="FACTOR",
+                    help=f"score held-out scenes per perturbed factor ({', '.join(FACTORS)}; all if none named)")
+    ap.add_argument("--perturb-episodes", type=int, default=13, help="new scenes per perturbed factor")
+    ap.add_argument("--perturb-data", type=Path, help="where the perturbed sets are built (kept)")
+    ap.add_argument("--feed", action="store_true", help="training throughput: end to end against the step alone")
+    ap.add_argument("--workers", type=int, nargs="+", default=[0, 2],
+                    help="DataLoader workers for --feed (0: world-model train's; 2: docs/loader.md's)")
+    ap.add_argument("--feed-steps", type=int, default=20)
     ap.add_argument("--json", type=Path)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
+    default = "world_model" if args.scaling else "quickstart"
+    args.data = args.data or ROOT / "data" / default
+    args.recipe = args.recipe or ROOT / "recipes" / f"{default}.yaml"
+    if args.perturb is not None:
+        args.perturb = args.perturb or list(FACTORS)
+        args.perturb_data = args.perturb_data or args.data.parent / f"{args.data.name}_perturbed"
+    if args.plot is None and args.json is not None:
+        args.plot = args.json.with_suffix(".png")
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
     from world_model.outputs_guard import exit_on_bad_json_output
 
     exit_on_bad_json_output(args.json)   # before the work: never replaces a dataset's or run's file
+    try:
+        out = run_scaling(args) if args.scaling else run_default(args)
+    except DataEngineError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return getattr(exc, "exit_code", 2)
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=1))
+    return 0
+
+
+def run_scaling(args) -> dict:
+    cfg, guidance = train_config(args.preset, args.train_config), Guidance(*args.guidance)
+    data = ensure_data(args.data, args.recipe)
+    out: dict = {}
+    with tempfile.TemporaryDirectory(prefix="wm_scaling_") as tmp:
+        rows, run = scaling(data, cfg, args, guidance, Path(tmp))
+        out["quality"] = dict(rows[-1]["quality"])
+        if args.perturb is not None:
+            out["quality"]["perturbed"] = perturbed_quality(run, args, guidance)
+        if args.feed:
+            out["feed"] = [feed_rate(data, cfg, w, args.feed_steps, Path(tmp)) for w in args.workers]
+    print_scaling(rows, cfg)
+    if args.perturb is not None:
+        print_perturbed(out["quality"]["perturbed"])
+    if args.feed:
+        print_feed(out["feed"], cfg)
+    out["scaling"] = {"preset": cfg.preset, "train_config": dataclasses.asdict(cfg), "data": data,
+                      "budget": {"minutes": args.minutes, "max_steps": args.max_steps}, "rows": rows}
+    if args.plot:
+        plot_scaling(rows, args.plot)
+        out["scaling"]["plot"] = str(args.plot)
+        print(f"\nplot: {args.plot}")
+    return out
+
+
+def run_default(args) -> dict:
     timing = [step_timing(p, device=args.device) for p in args.presets]
     print("| preset | params (M) | batch x frames x size | device, precision | step (s) | clips/s | "
           "peak RSS (GB) | peak GPU (GB) |")
@@ -153,21 +518,17 @@ def main() -> int:
               f"{r['device']}, {r['precision']} | {r['step_s']} | {r['clips_per_s']} | {r['peak_rss_GB']} | "
               f"{r['peak_gpu_GB'] if r['peak_gpu_GB'] is not None else '-'} |")
     if args.skip_quality:
-        if args.json:
-            args.json.write_text(json.dumps({"presets": to_json(timing, {}, [])["presets"]}, indent=1))
-        return 0
-    data = ensure_data(args.data)
+        return {"presets": to_json(timing, {}, [])["presets"]}
+    cfg, guidance = train_config(args.preset, args.train_config), Guidance(*args.guidance)
+    data = ensure_data(args.data, args.recipe)
     with tempfile.TemporaryDirectory() as tmp:
-        run = Path(tmp) / "tiny"
-        t0 = time.perf_counter()
-        rows = train(data, run, TRAIN_PRESETS["tiny"], max_steps=args.max_steps, progress=False,
-                     max_seconds=args.minutes * 60)
-        trained = {"steps": len(rows), "minutes": round((time.perf_counter() - t0) / 60, 2),
-                   "first_loss": round(rows[0]["loss"], 4), "last_loss": round(float(np.mean(
-                       [r["loss"] for r in rows[-20:]])), 4)}
-        guidance = Guidance(*args.guidance)
-        results = [evaluate(run, data, split, args.clips, args.sample_steps, guidance) for split in ("train", "val")]
-    print(f"\ntiny preset trained {trained['steps']} steps in {trained['minutes']} min "
+        run = Path(tmp) / cfg.preset
+        trained = train_for_budget(data, run, cfg, args.minutes, args.max_steps)
+        results = [evaluate(run, data, split, args.clips, args.sample_steps, guidance)
+                   for split in ("train", "val")]
+        per = perturbed_quality(run, args, guidance) if args.perturb is not None else None
+        feed = [feed_rate(data, cfg, w, args.feed_steps, Path(tmp)) for w in args.workers] if args.feed else None
+    print(f"\n{cfg.preset} preset trained {trained['steps']} steps in {trained['minutes']} min "
           f"(loss {trained['first_loss']} -> {trained['last_loss']}, mean of the last 20); samples: "
           f"{args.sample_steps} DDIM steps, guidance text {args.guidance[0]} image {args.guidance[1]}\n")
     print("| split | clips | who | PSNR moving px (dB) | depth AbsRel moving px | normal mean angle (deg) "
@@ -178,9 +539,14 @@ def main() -> int:
             s = r[who]
             print(f"| {r['split']} | {r['clips']} | {who} | {s['psnr']:.2f} | {s['abs_rel']:.4f} | "
                   f"{s['normal_deg']:.2f} | {r['sampling_s_per_clip'] if who == 'model' else '-'} |")
-    if args.json:
-        args.json.write_text(json.dumps(to_json(timing, trained, results), indent=1))
-    return 0
+    out = to_json(timing, trained, results)
+    if per is not None:
+        out["quality"]["perturbed"] = per
+        print_perturbed(per)
+    if feed is not None:
+        out["feed"] = feed
+        print_feed(feed, cfg)
+    return out
 
 
 if __name__ == "__main__":
