@@ -437,10 +437,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--max-steps", type=int, default=10**9, help="training step budget (per share)")
     ap.add_argument("--guidance", type=float, nargs=2, default=[7.5, 1.5], metavar=("TEXT", "IMAGE"))
     ap.add_argument("--sample-steps", type=int, default=25)
-    ap.add_argument("--presets", nargs="+", default=["tiny", "small"],
+    ap.add_argument("--presets", nargs="*", default=["tiny", "small"],
                     help="presets to time (paper: 5B parameters, a GPU with ~80 GB; not a CPU preset)")
     ap.add_argument("--device", default="cpu", help="where the step timing runs (cuda for the paper preset)")
-    ap.add_argument("--skip-quality", action="store_true", help="step timing only (e.g. on a GPU machine)")
+    ap.add_argument("--skip-quality", action="store_true",
+                    help="no training for quality: step timing (e.g. on a GPU machine) and --feed only")
     ap.add_argument("--preset", default="tiny", help="the preset trained for quality (and --scaling, --feed)")
     ap.add_argument("--train-config", help="JSON object of TrainConfig overrides, e.g. '{\"batch_size\": 2}'")
     ap.add_argument("--scaling", action="store_true", help="train on growing shares of the data (--shares)")
@@ -517,9 +518,15 @@ def run_default(args) -> dict:
         print(f"| {r['preset']} | {r['params_M']} | {r['batch']} x {r['frames']} x {r['size']} | "
               f"{r['device']}, {r['precision']} | {r['step_s']} | {r['clips_per_s']} | {r['peak_rss_GB']} | "
               f"{r['peak_gpu_GB'] if r['peak_gpu_GB'] is not None else '-'} |")
-    if args.skip_quality:
-        return {"presets": to_json(timing, {}, [])["presets"]}
     cfg, guidance = train_config(args.preset, args.train_config), Guidance(*args.guidance)
+    if args.skip_quality:
+        out = {"presets": to_json(timing, {}, [])["presets"]}
+        if args.feed:
+            with tempfile.TemporaryDirectory() as tmp:
+                out["feed"] = [feed_rate(ensure_data(args.data, args.recipe), cfg, w, args.feed_steps, Path(tmp))
+                               for w in args.workers]
+            print_feed(out["feed"], cfg)
+        return out
     data = ensure_data(args.data, args.recipe)
     with tempfile.TemporaryDirectory() as tmp:
         run = Path(tmp) / cfg.preset
