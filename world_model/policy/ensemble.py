@@ -57,7 +57,7 @@ class EnsemblePolicy:
     def act(self, now: State, future: State | None, instruction: str, rng: np.random.Generator) -> np.ndarray:
         outs = []
         for p in self.members:
-            k = int(getattr(p.model, "draws", 1))
+            k = int(p.model.draws)
             inputs = p.model.inputs([now] * k, [future] * k if future is not None else None, rng, train=False)
             outs.append(p.model(inputs, p.embed([instruction] * k)))
         codec = self.members[0].codec

@@ -5,21 +5,37 @@ joins the image features, as for the inverse dynamics models."""
 
 from __future__ import annotations
 
+from typing import Any, ClassVar, Literal
+
 import numpy as np
 import torch
-from torch import nn
+from pydantic import Field
 
 from .actions import OUT_DIM
+from .base import PolicyConfig, PolicyModule, Size, Sized, SizeList
 from .image_encoder import ConvEncoder
 from .mlp import mlp
 from .states import State, gripper_closed_now, relative_noise
 from .text import TEXT_DIM
 
-PRESETS = {
-    "tiny": dict(channels=(16, 32, 64, 64), features=128, hidden=128),
-    "cpu": dict(channels=(32, 64, 128, 128), features=256, hidden=256),
-    "paper": dict(channels=(64, 128, 256, 256), features=512, hidden=512),
-}
+
+class ImageBCConfig(PolicyConfig):
+    """`--model image_bc`; `image_id`'s config is the same but for its name (image_id.py)."""
+    presets: ClassVar[dict[str, dict[str, Any]]] = {   # conv channels, image features, MLP width
+        "tiny": dict(channels=(16, 32, 64, 64), features=128, hidden=128),
+        "cpu": dict(channels=(32, 64, 128, 128), features=256, hidden=256),
+        "paper": dict(channels=(64, 128, 256, 256), features=512, hidden=512),
+    }
+
+    model: Literal["image_bc"] = "image_bc"
+    channels: SizeList | None = Sized("the conv encoder's channels")
+    features: Size | None = Sized("the image feature's width")
+    hidden: Size | None = Sized("the MLP head's hidden width")
+    points: int | None = Field(None, ge=1, le=65536, description="not read: `policy train` stored --points "
+                                                                 "for every model before configs were typed")
+
+    def build(self) -> ImageBC:
+        return ImageBC(camera=self.camera, **self.sizes(), noise=self.noise, proprio=self.proprio)
 
 
 def images(states: list[State], camera: str, rng, noise: float) -> torch.Tensor:
@@ -27,7 +43,7 @@ def images(states: list[State], camera: str, rng, noise: float) -> torch.Tensor:
     return torch.from_numpy(np.stack([relative_noise(s.image(camera), noise, rng) for s in states]))
 
 
-class ImageBC(nn.Module):
+class ImageBC(PolicyModule):
     needs_future = False
 
     def __init__(self, camera: str = "front", channels=(32, 64, 128, 128), features: int = 256,

@@ -7,21 +7,29 @@ model."""
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 import torch
-from torch import nn
 
 from .actions import OUT_DIM
-from .image_bc import PRESETS, images
+from .base import PolicyModule
+from .image_bc import ImageBCConfig, images
 from .image_encoder import ConvEncoder
 from .mlp import mlp
 from .states import State, gripper_closed_now
 from .text import TEXT_DIM
 
-__all__ = ["ImageID", "PRESETS"]
+
+class ImageIDConfig(ImageBCConfig):
+    """`--model image_id`: Image-BC's fields and presets."""
+    model: Literal["image_id"] = "image_id"
+
+    def build(self) -> ImageID:
+        return ImageID(camera=self.camera, **self.sizes(), noise=self.noise, proprio=self.proprio)
 
 
-class ImageID(nn.Module):
+class ImageID(PolicyModule):
     needs_future = True
 
     def __init__(self, camera: str = "front", channels=(32, 64, 128, 128), features: int = 256,

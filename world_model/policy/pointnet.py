@@ -28,11 +28,17 @@ Two additions to the paper's model, both switchable for ablations:
 
 from __future__ import annotations
 
+from typing import Any, ClassVar, Literal
+
 import numpy as np
 import torch
+from pydantic import Field
 from torch import nn
 
+from dataengine.api import InputError
+
 from .actions import OUT_DIM
+from .base import Flag, PolicyConfig, PolicyModule, Size, Sized, SizeList
 from .mlp import mlp
 from .states import (
     CHANGED_SHARE,
@@ -48,12 +54,6 @@ from .states import (
 )
 from .text import TEXT_DIM
 
-# size presets: points sampled per state, per-point MLP widths, MLP hidden width
-PRESETS = {
-    "tiny": dict(points=256, widths=(32, 64, 128), hidden=128),
-    "cpu": dict(points=1024, widths=(64, 128, 256), hidden=256),
-    "paper": dict(points=8192, widths=(64, 128, 256, 1024), hidden=512),
-}
 HEADS = ("vote", "global")
 HAND_DIM = 9             # the hand's pose as the anchor reads it: position, two rotation columns (hand_now)
 LOCAL_RADIUS = 0.25      # network units (15 cm): the refinement's view around the vote, the hand and fingers
@@ -86,7 +86,44 @@ class PointNetEncoder(nn.Module):
         return f, torch.cat([f.max(dim=1).values, f.mean(dim=1)], dim=1)
 
 
-class PointCloudID(nn.Module):
+class PointNetIDConfig(PolicyConfig):
+    """`--model pointnet_id`. `camera` is stored (the run's first camera) but not read: the clouds
+    come from every camera of the run."""
+    presets: ClassVar[dict[str, dict[str, Any]]] = {     # points per state, per-point MLP widths, MLP width
+        "tiny": dict(points=256, widths=(32, 64, 128), hidden=128),
+        "cpu": dict(points=1024, widths=(64, 128, 256), hidden=256),
+        "paper": dict(points=8192, widths=(64, 128, 256, 1024), hidden=512),
+    }
+
+    model: Literal["pointnet_id"] = "pointnet_id"
+    points: int | None = Sized("points per state (the preset's by default)", flag=True, ge=1, le=65536)
+    widths: SizeList | None = Sized("the per-point MLP's widths")
+    hidden: Size | None = Sized("the MLP heads' hidden width")
+    refine_points: int | None = Field(None, ge=1, le=131072,
+                                      description="the refinement's points (default: twice `points`)")
+    head: Literal["vote", "global"] = Flag(
+        "vote", "the position/orientation head: vote (default: the future points vote) or global "
+                "(the paper's MLP on the pooled features)")
+    change: bool = Flag(True, "each point also carries its distance to the other state's cloud "
+                              "(--no-change leaves it out)")
+    anchor: bool = Flag(False, "the hand's current position (the samples' ee_pose) votes beside the future "
+                               "points (opt-in: docs/design/vote_head.md)")
+
+    def build(self) -> PointCloudID:
+        return PointCloudID(**self.sizes(), noise=self.noise, head=self.head, change=self.change,
+                            proprio=self.proprio, refine_points=self.refine_points, anchor=self.anchor)
+
+    def variant(self) -> str:
+        return ("/global" if self.head == "global" else "") + ("" if self.change else "/no-change") \
+            + ("/anchor" if self.anchor and self.head == "vote" else "")
+
+    def check_trainable(self) -> None:
+        # the model ignores the anchor without the vote head; a new run asking for both is a mistake
+        if self.anchor and self.head == "global":
+            raise InputError("--anchor is a vote beside the future points': it needs --head vote")
+
+
+class PointCloudID(PolicyModule):
     needs_future = True
     draws = 8              # point draws averaged per action when acting (run_folder.LoadedPolicy.act)
 

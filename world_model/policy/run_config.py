@@ -1,7 +1,9 @@
-"""A policy run's checkpoint config.json (what `policy train` writes: train.py's `train_one`),
-typed and bounded before `load_policy` builds anything (dataengine/models/typed_config.py).
+"""A policy run's checkpoint config.json (what `policy train` writes: train_cli.py's `train_one`),
+typed and bounded before `load_policy` builds anything (dataengine/models/typed_config.py). Its
+`policy` section is the model's own config class (base.PolicyConfig, picked by `model` from
+protocol.REGISTRY): the fields of another model are refused.
 
-Bounds: every size a model takes (points, widths, channels, hidden units) and the rendered image
+Bounds: every size a model takes (its config's fields: points, widths, channels, ...) and the rendered image
 (MAX_SIDE pixels a side), so that no run folder asks for more than MAX_PARAMETERS weights (counted
 on the meta device) or a render past 1024x1024; camera and task names are plain names (no `/`,
 `..`), each camera one the PyBullet scenes have.
@@ -9,34 +11,19 @@ on the meta device) or a render past 1024x1024; camera and task names are plain 
 
 from __future__ import annotations
 
+from functools import cache
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated
 
-from pydantic import Field
+from pydantic import Field, create_model
 
 from dataengine.api import Finite, InputError, SafeName, Strict, TensorEntry, entries_of, validate
 
+from .base import PolicyConfig
+from .protocol import config_class, without_nulls
+
 MAX_PARAMETERS = 500_000_000     # 2 GB in fp32; the paper-sized PointNet has under 10M
 MAX_SIDE = 1024
-Size = Annotated[int, Field(ge=1, le=4096)]
-
-
-class PolicySection(Strict):
-    """protocol.make_policy's config: the model, its preset, overrides (None: the preset's)."""
-    model: Literal["pointnet_id", "image_bc", "image_id"]
-    preset: Literal["tiny", "cpu", "paper"] = "cpu"
-    camera: SafeName | None = None
-    noise: float | None = Finite(None, ge=0, le=10)
-    points: int | None = Field(None, ge=1, le=65536)
-    refine_points: int | None = Field(None, ge=1, le=131072)
-    widths: list[Size] | None = Field(None, min_length=1, max_length=8)
-    channels: list[Size] | None = Field(None, min_length=1, max_length=8)
-    hidden: Size | None = None
-    features: Size | None = None
-    head: Literal["vote", "global"] | None = None
-    change: bool | None = None
-    proprio: bool | None = None
-    anchor: bool | None = None
 
 
 class CodecSection(Strict):
@@ -59,7 +46,7 @@ class TrainSection(Strict):
 
 
 class PolicyRunConfig(Strict):
-    policy: PolicySection
+    policy: PolicyConfig               # the model's own config class (typed_for: protocol.REGISTRY)
     codec: CodecSection
     cameras: list[SafeName] = Field(min_length=1, max_length=8)
     height: int = Field(ge=1, le=MAX_SIDE)
@@ -72,9 +59,22 @@ class PolicyRunConfig(Strict):
 
 
 def parse_policy_config(config, where: Path | str) -> PolicyRunConfig:
-    rc = validate(PolicyRunConfig, config, str(where))
-    _check_cameras(rc, str(where))
+    """config.json as typed sections, `policy` as its model's config (refusing the other models' fields)."""
+    where = str(where)
+    if isinstance(config, dict) and isinstance(config.get("policy"), dict):
+        policy = without_nulls(config["policy"])
+        config = {**config, "policy": policy}
+        rc = validate(typed_for(config_class(policy, where, "policy.model")), config, where)
+    else:                              # no policy section to pick a model by: the sections' own errors
+        rc = validate(PolicyRunConfig, config, where)
+    _check_cameras(rc, where)
     return rc
+
+
+@cache
+def typed_for(policy: type[PolicyConfig]) -> type[PolicyRunConfig]:
+    """PolicyRunConfig with its `policy` section typed as `policy`, so errors name policy.FIELD."""
+    return create_model(f"{policy.__name__}Run", __base__=PolicyRunConfig, policy=(policy, ...))
 
 
 def _check_cameras(rc: PolicyRunConfig, where: str) -> None:
@@ -82,21 +82,19 @@ def _check_cameras(rc: PolicyRunConfig, where: str) -> None:
         from dataengine.api import CAMERA_NAMES
     except ImportError:           # no PyBullet here: the names are plain names, nothing renders them
         return
-    unknown = [c for c in [*rc.cameras, rc.policy.camera] if c is not None and c not in CAMERA_NAMES]
+    unknown = [c for c in [*rc.cameras, rc.policy.camera] if c not in CAMERA_NAMES]
     if unknown:
         raise InputError(f"{where}: cameras: {unknown[0]!r} is not a camera of the PyBullet scenes "
                          f"({', '.join(CAMERA_NAMES)})")
 
 
-def expected_tensors(policy: dict, where: Path | str) -> dict[str, TensorEntry]:
+def expected_tensors(policy: PolicyConfig, where: Path | str) -> dict[str, TensorEntry]:
     """The state dict of the model `policy` describes, from a build on the meta device."""
     import torch
 
-    from .protocol import make_policy
-
     try:
         with torch.device("meta"):
-            state = make_policy(policy).state_dict()
+            state = policy.build().state_dict()
     except ValueError as exc:          # a combination the model refuses (its own message)
         raise InputError(f"{where}: policy: {exc}") from None
     count = sum(v.numel() for v in state.values())

@@ -16,7 +16,7 @@ from dataengine.api import (InputError, atomic_write_bytes, latest_checkpoint, l
                             save_checkpoint)
 
 from .actions import ActionCodec
-from .protocol import PolicyModel, make_policy, policy_name
+from .protocol import PolicyModel
 from .run_config import expected_tensors, parse_policy_config
 from .states import State
 from .text import InstructionEmbedder
@@ -31,7 +31,7 @@ def save_run(run: Path, step: int, model: torch.nn.Module, config: dict, history
 
 @dataclass
 class LoadedPolicy:
-    name: str                      # the model's name (pointnet_id, image_bc, image_id; protocol.policy_name)
+    name: str                      # the model's name as tables show it (base.PolicyConfig.display_name)
     model: PolicyModel
     codec: ActionCodec
     config: dict
@@ -52,7 +52,7 @@ class LoadedPolicy:
         """The 7-DoF action for one state (and the next keyframe's state, for the ID models). Models
         that draw points (`draws` > 1) act on the mean of that many draws' outputs, so an action does
         not hang on which few points of the gripper one draw happened to pick."""
-        k = int(getattr(self.model, "draws", 1))
+        k = int(self.model.draws)
         inputs = self.model.inputs([now] * k, [future] * k if future is not None else None, rng, train=False)
         out = self.model(inputs, self.embed([instruction] * k))
         return self.codec.decode(self.codec.average(out), self.task)[0]
@@ -69,7 +69,7 @@ def load_policy(run: Path, embed: InstructionEmbedder | None = None) -> LoadedPo
                          "`world-model policy train DATA --model ... --out RUN`)")
     where, raw = folder / "config.json", read_config(folder)
     rc = parse_policy_config(raw, where)
-    policy = rc.policy.model_dump(exclude_none=True)
+    policy = rc.policy
     try:
         tensors, config, _ = load_checkpoint(folder, ("model",), {"model": expected_tensors(policy, where)})
     except InputError as exc:
@@ -77,8 +77,8 @@ def load_policy(run: Path, embed: InstructionEmbedder | None = None) -> LoadedPo
                 "10 outputs, this version's models 11, world_model/policy/actions.py): train it again"
                 if "half_turn_twins" not in raw["codec"] else "")
         raise InputError(f"{exc}{hint}") from None
-    model = make_policy(policy)
+    model = policy.build()
     model.load_state_dict(tensors["model"])       # names and shapes checked from the header
     model.eval()
-    return LoadedPolicy(policy_name(policy), model, ActionCodec(**raw["codec"]), config,
+    return LoadedPolicy(policy.display_name(), model, ActionCodec(**raw["codec"]), config,
                         embed or InstructionEmbedder())

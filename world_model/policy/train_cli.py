@@ -3,7 +3,9 @@
 episodes (demos.py), written as RUN/config.json and a safetensors checkpoint (run_folder.py).
 `--tasks` trains on those tasks' episodes only; `--per-task` trains one model per task instead of one
 shared by all, RUN/<task>/ each (per_task.py: `policy evaluate RUN` acts with the task's own model).
-The same data, config and seed give the same weights."""
+Each model's own options (`--points`, `--head`, `--no-proprio`, ...) come from its config class,
+and any other field of it is `--set FIELD=VALUE` (config_options.py). The same data, config and
+seed give the same weights."""
 
 from __future__ import annotations
 
@@ -15,8 +17,10 @@ import numpy as np
 from dataengine.api import InputError, seed_everything
 
 from .actions import ActionCodec
+from .base import PolicyConfig
+from .config_options import add_model_options, model_overrides
 from .demos import load_demos
-from .protocol import MODELS, make_policy, model_kwargs
+from .protocol import REGISTRY, make_policy, policy_config
 from .run_folder import save_run
 from .text import InstructionEmbedder
 from .training import TrainConfig, cross_pairs, pairs_of, train_model
@@ -24,29 +28,19 @@ from .training import TrainConfig, cross_pairs, pairs_of, train_model
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("data", help="dataset folder (or anything open_dataset reads) with keyframes and actions")
-    p.add_argument("--model", required=True, choices=sorted(MODELS))
+    p.add_argument("--model", required=True, choices=sorted(REGISTRY),
+                   help="the policy model (protocol.REGISTRY; docs/policy.md, 'Adding a policy model')")
     p.add_argument("--out", required=True, type=Path, help="run folder to create")
     p.add_argument("--preset", default="cpu", help="size preset: tiny | cpu | paper (8192 points)")
     p.add_argument("--max-steps", type=int, default=2000, help="optimizer steps")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--cameras", nargs="+", default=["front", "overhead"],
                    help="cameras whose depth makes the point cloud; the image models use the first")
-    p.add_argument("--points", type=int, default=None, help="points per state (pointnet_id; preset's by default)")
-    p.add_argument("--head", default=None, choices=["vote", "global"],
-                   help="pointnet_id's position/orientation head: vote (default: the future points vote) or "
-                        "global (the paper's MLP on the pooled features)")
-    p.add_argument("--no-change", dest="change", action="store_false", default=None,
-                   help="pointnet_id: leave out the per-point distance to the other state's cloud")
-    p.add_argument("--no-proprio", dest="proprio", action="store_false", default=None,
-                   help="leave out the robot's current gripper state (proprioception) and predict the gripper "
-                        "bit from the images or points alone (the paper's models as written)")
-    p.add_argument("--anchor", action="store_true", default=None,
-                   help="pointnet_id: the hand's current position (the samples' ee_pose) votes beside the future "
-                        "points (pointnet.py; opt-in: docs/design/vote_head.md)")
+    p.add_argument("--noise", type=float, default=0.2, help="relative Gaussian noise in training (the paper's 20 %%)")
+    add_model_options(p)      # each model config's own options (--points, --head, --no-proprio, ...) and --set
     p.add_argument("--no-half-turn-twins", dest="half_turn_twins", action="store_false",
                    help="fit a top-down hand's rotation exactly as the expert turned it, not up to the "
                         "parallel gripper's half turn (actions.py; for ablations)")
-    p.add_argument("--noise", type=float, default=0.2, help="relative Gaussian noise in training (the paper's 20 %%)")
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--max-demos", type=int, default=None, help="use at most this many episodes")
@@ -71,16 +65,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true")
 
 
-def policy_config(args) -> dict:
-    cfg = {"model": args.model, "preset": args.preset, "noise": args.noise, "points": args.points,
-           "camera": args.cameras[0], "head": args.head, "change": args.change,
-           "proprio": args.proprio, "anchor": args.anchor}
-    if args.model != "pointnet_id" and (args.head is not None or args.change is not None or args.anchor is not None):
-        raise InputError("--head, --no-change and --anchor apply to --model pointnet_id only")
-    if args.anchor and args.head == "global":
-        raise InputError("--anchor is a vote beside the future points': it needs --head vote")
-    model_kwargs(cfg)                                    # a bad preset fails before anything is read
-    return {k: v for k, v in cfg.items() if v is not None}
+def config_from_args(args) -> PolicyConfig:
+    """The model's typed config from --model, --preset, --noise, the first camera and the model's
+    own options (config_options.py); a bad field or value is an InputError before anything is read."""
+    cfg = {"model": args.model, "preset": args.preset, "noise": args.noise, "camera": args.cameras[0],
+           **model_overrides(args, args.model)}
+    typed = policy_config(cfg, f"--model {args.model}")
+    typed.check_trainable()
+    return typed
 
 
 def _check(args) -> None:
@@ -90,10 +82,6 @@ def _check(args) -> None:
     for name in ("max_steps", "batch_size"):
         if getattr(args, name) < 1:
             raise InputError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}")
-    if args.points is not None and args.points < 1:
-        raise InputError(f"--points must be at least 1, got {args.points}")
-    if not args.noise >= 0:
-        raise InputError(f"--noise must be >= 0 (a fraction: 0.2 = 20 %), got {args.noise}")
     if _holds_run(args.out) and not args.overwrite:
         raise InputError(f"{args.out}: already holds a run (give --overwrite to replace it)")
     if not Path(args.data).exists() and "://" not in str(args.data):
@@ -106,7 +94,7 @@ def _holds_run(out: Path) -> bool:
 
 def run(args) -> int:
     _check(args)
-    cfg = policy_config(args)
+    cfg = config_from_args(args)
     try:
         demos = load_demos(str(args.data), list(args.cameras), args.max_demos,
                            max(args.lead_frames, args.toggle_lead_frames or 0), args.tasks)
@@ -126,7 +114,7 @@ def run(args) -> int:
     return 0
 
 
-def train_one(args, cfg: dict, demos: list, out: Path) -> None:
+def train_one(args, cfg: PolicyConfig, demos: list, out: Path) -> None:
     """One model on `demos`, from `args.seed`, saved as the run folder `out`."""
     seed_everything(args.seed)
     model = make_policy(cfg)
@@ -143,7 +131,7 @@ def train_one(args, cfg: dict, demos: list, out: Path) -> None:
               f"{sum(p.numel() for p in model.parameters()):,} parameters, {tc.steps} steps")
     history = train_model(model, pairs, codec, InstructionEmbedder(), tc, progress=not args.quiet)
     view = next(iter(demos[0].states[0].views.values()))
-    config = {"policy": cfg, "codec": codec.to_dict(), "cameras": list(args.cameras),
+    config = {"policy": cfg.stored(), "codec": codec.to_dict(), "cameras": list(args.cameras),
               "height": int(view.rgb.shape[0]), "width": int(view.rgb.shape[1]),
               "tasks": sorted({d.task for d in demos}), "data": str(args.data), "seed": args.seed,
               "train": {"steps": tc.steps, "batch_size": tc.batch_size, "lr": tc.lr, "pairs": len(pairs),

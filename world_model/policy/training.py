@@ -94,10 +94,8 @@ def train_model(model: PolicyModel, pairs: list[Pair], codec: ActionCodec, embed
                 cfg: TrainConfig, progress: bool = True) -> list[dict]:
     """Train `model` in place; returns the loss history (one entry per `log_every` steps)."""
     rng = np.random.default_rng(cfg.seed)
-    if hasattr(model, "set_position_normalisation"):      # models that output world positions (pointnet vote)
-        model.set_position_normalisation(codec.mean, codec.spread)
-    if hasattr(model, "prepare"):                         # per-pair caches built once (pointnet: change features)
-        model.prepare(pairs, progress)
+    model.set_position_normalisation(codec.mean, codec.spread)   # the protocol's hooks (base.PolicyModule)
+    model.prepare(pairs, progress)
     targets = codec.encode(np.stack([p.action for p in pairs]))
     text = embed([p.instruction for p in pairs])
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)

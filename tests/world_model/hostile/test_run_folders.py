@@ -260,7 +260,8 @@ POLICY_CASES = {
     "height-100000": (setter(None, "height", 100000), "height"),
     "model-unknown": (setter("policy", "model", "gpt"), "policy.model"),
     "preset-unknown": (setter("policy", "preset", "huge"), "policy.preset"),
-    "widths-huge": (setter("policy", "widths", [10**6]), "policy.widths[0]"),
+    "channels-huge": (setter("policy", "channels", [10**6]), "policy.channels[0]"),
+    "another-models-field": (setter("policy", "head", "vote"), "policy.head"),
     "unknown-key": (setter("policy", "colour", 1), "policy.colour"),
     "missing-codec": (setter(None, "codec", None), "codec: Field required"),
     "codec-spread-zero": (setter("codec", "spread", [0, 0, 0]), "codec.spread[0]"),
@@ -390,9 +391,7 @@ def test_the_typed_sections_know_every_field_the_writers_write():
              (PointETrainConfig, pe.TrainSection), (FrameEstimatorConfig, EstimatorSection)]
     for written, typed in pairs:
         assert {f.name for f in fields(written)} == set(typed.model_fields), (written, typed)
-    from world_model.policy.protocol import MODELS
-    from world_model.policy.run_config import PolicySection
+    from world_model.policy.protocol import REGISTRY
 
-    for cls, _ in MODELS.values():      # what model_kwargs takes from a policy config
-        code = cls.__init__.__code__
-        assert set(code.co_varnames[1:code.co_argcount]) <= set(PolicySection.model_fields), cls
+    for config in REGISTRY.values():    # each policy model's config builds it, every field bounded by its type
+        assert config.model_fields["model"].default == config.name() and config().build().state_dict(), config
