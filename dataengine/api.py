@@ -82,9 +82,8 @@ def __getattr__(name: str):
                              "(docs/api.md lists the public names)")
     module, attribute = _HOME[name]
     found = importlib.import_module(module)
-    value = found if attribute is None else getattr(found, attribute)
-    globals()[name] = value     # resolved once
-    return value
+    # looked up each time, not cached here: the home module's attribute stays the one truth
+    return found if attribute is None else getattr(found, attribute)
 
 
 def __dir__() -> list[str]:

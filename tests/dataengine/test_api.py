@@ -17,6 +17,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_every_public_name_is_its_home_modules_object():
+    names = [name for modules in api.SURFACE.values() for names in modules.values() for name in names]
+    assert sorted(names) == api.__all__, "a name is on the surface twice"
     for modules in api.SURFACE.values():
         for module, names in modules.items():
             home = importlib.import_module(module)
