@@ -65,8 +65,8 @@ class PolicyConfig(Strict):
         return {k: preset[k] if getattr(self, k) is None else getattr(self, k) for k in preset}
 
     def stored(self) -> dict[str, Any]:
-        """What config.json's `policy` section holds: the fields that were set."""
-        return self.model_dump(mode="json", exclude_unset=True)
+        """What config.json's `policy` section holds: the model's name and the fields that were set."""
+        return {"model": self.model, **self.model_dump(mode="json", exclude_unset=True)}
 
     def display_name(self) -> str:
         """The model's name as tables show it: the model, what `variant` adds, `/no-proprio`."""

@@ -1,8 +1,9 @@
 """The registered models' config fields as `world-model policy train` options (train_cli.py): each
 field made with `base.Flag` (or `Sized(..., flag=True)`) is an option, named from its field (a bool
 defaulting to True is `--no-NAME`, one defaulting to False `--NAME`, anything else `--NAME VALUE`),
-and every other field is `--set NAME=VALUE` (a JSON value, else the text as a string). A model's
-option given with another `--model` is an InputError; the values are checked by the config.
+and every other field is `--set NAME=VALUE` (a JSON value, else the text as a string). An option
+given with a `--model` whose config has no such field is an InputError; the values are checked by
+the config.
 """
 
 from __future__ import annotations
@@ -82,7 +83,7 @@ def model_overrides(args: argparse.Namespace, model: str) -> dict[str, Any]:
         own.setdefault(option.field, option.flag)
         if value is None:
             continue
-        if model not in option.models:
+        if option.field not in REGISTRY[model].model_fields:    # a field kept unread (image models' points) passes
             raise InputError(f"{option.flag} applies to --model {' or '.join(option.models)} only")
         values[option.field] = value
     for item in args.policy_set:

@@ -156,3 +156,6 @@ def test_configs_store_only_what_was_set():
     assert cfg.stored() == {"model": "pointnet_id", "preset": "tiny", "points": 64}
     assert cfg.sizes() == {"points": 64, "widths": (32, 64, 128), "hidden": 128}
     assert cfg.head == "vote" and cfg.change and not cfg.anchor
+    from world_model.policy.pointnet import PointNetIDConfig
+
+    assert PointNetIDConfig(points=8).stored() == {"model": "pointnet_id", "points": 8}     # built in Python
