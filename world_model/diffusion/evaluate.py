@@ -39,7 +39,7 @@ def predict(model, schedule, codec, text_encoder, item: dict, seed: int = 0, ste
     words = [check_text(str(item[f]), f"clip {key!r}: {f}") for f in ("instruction", "embodiment")]
     b = batches.make_batch(batches.collate([item], modalities), codec)
     text = text_encoder([prompt(*words)])
-    uncond = text_encoder.unconditional(1) if schedule.as_released else None   # the empty prompt, as released
+    uncond = schedule.unconditional_text(text_encoder, 1)
     z = sample(model, schedule, b.cond[:, :1], codec.latent_frames(item["rgb"].shape[0]), text, seed=seed,
                steps=steps, guidance=guidance, uncond_text=uncond)
     video = batches.decode(codec, z)

@@ -161,7 +161,7 @@ class TesserActPipeline:
         """(text, unconditional text): the latter is the empty prompt's embedding when sampling as
         released, None (zeros) for runs trained with zeroed-text dropout."""
         text = self.text_encoder(list(prompts))
-        uncond = self.text_encoder.unconditional(len(prompts)) if self.schedule.as_released else None
+        uncond = self.schedule.unconditional_text(self.text_encoder, len(prompts))
         return text, uncond
 
     def predict_item(self, item: dict, prompt: str, frames: int, seed: int = 0, steps: int | None = None,

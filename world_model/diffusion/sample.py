@@ -1,21 +1,12 @@
-"""Sampling RGB-DN futures from a first frame and a prompt, with the release's two-scale
-classifier-free guidance:
+"""Sampling RGB-DN futures from a first frame and a prompt, with classifier-free guidance
+(guidance.py: the release's two scales, s_text = 7.5, s_image = 1.5; s = 1 turns it off). The same
+model, first frame, prompt and seed give the same video.
 
-    pred = uncond + s_text * (full - image_only) + s_image * (image_only - uncond)
-
-where `full` sees the first frame and the text, `image_only` the first frame without text and
-`uncond` neither. s_text = 7.5, s_image = 1.5 as released; s = 1 turns guidance off (one pass).
-The same model, first frame, prompt and seed give the same video.
-
-Two ways, chosen by the schedule (schedule.py):
-- as released (`Schedule.as_released`, the "release" objective, the paper preset): point by point
-  the loop of the release's `TesserActImageToDepthNormalVideoPipeline.__call__`: CogVideoX's DPM
-  steps (each given the previous step's x0 estimate), "without text" is the text encoder's
-  embedding of the empty prompt (`uncond_text`), the first latent frame takes the `full`
-  prediction (it is not guided), a scale counts as on when above 1 and with one scale on the
-  release's one-scale formulas apply;
-- the CPU presets' (residual / paper objectives): DDIM or DDPM steps, "without text" is zeros
-  (what their training's text dropout fed) and every frame is guided by the formula above.
+The schedule (schedule.py) decides how: its objective's scheduler and steps (as released:
+CogVideoX's DPM steps, each given the previous step's x0 estimate; the CPU presets: DDIM or DDPM),
+its guidance rule and the "without text" embedding callers pass (`Schedule.unconditional_text`:
+as released the text encoder's embedding of the empty prompt, else zeros, what the CPU presets'
+text dropout fed).
 
 Inpainting (`known=Known(...)`): parts of the clip held fixed while the rest is sampled, by
 replacement (as RePaint / SDEdit-style conditioning does): before every step the known part of the
@@ -31,7 +22,10 @@ from dataclasses import dataclass
 import torch
 
 from . import batches
+from .guidance import Guidance
 from .schedule import Schedule
+
+__all__ = ["Guidance", "Known", "sample"]
 
 
 @dataclass(frozen=True)
@@ -54,16 +48,6 @@ class Known:
                 for k, m in enumerate(batches.MODALITIES) if m in self.modalities]
 
 
-@dataclass(frozen=True)
-class Guidance:
-    text: float = 7.5
-    image: float = 1.5
-
-    @property
-    def off(self) -> bool:
-        return self.text == 1.0 and self.image == 1.0
-
-
 @torch.no_grad()
 def sample(model, schedule: Schedule, first: torch.Tensor, frames: int, text: torch.Tensor,
            seed: int = 0, steps: int | None = None, guidance: Guidance = Guidance(),
@@ -71,36 +55,30 @@ def sample(model, schedule: Schedule, first: torch.Tensor, frames: int, text: to
            known: Known | None = None) -> torch.Tensor:
     """first: [B, 1, 3C, h, w] first-frame latents (rgb | depth | normal); text: [B, L, D];
     uncond_text: the "without text" embedding (default zeros; as released: the encoder's embedding
-    of the empty prompt, `text.unconditional`). Returns clean latents [B, frames, 3C, h, w] on
+    of the empty prompt: `schedule.unconditional_text(encoder, B)`). Returns clean latents [B, frames, 3C, h, w] on
     first's device (the model's). The noise comes from a CPU generator (`generator`, else one
     seeded with `seed`), so a seed gives the same sample on every device (up to arithmetic).
     known: parts held fixed (inpainting, this module's docstring); `frames` must be its frames."""
-    sched = schedule.scheduler(schedule.sampler)
-    sched.set_timesteps(steps or schedule.sample_steps)
+    sched = schedule.sampling_scheduler(steps)
     gen = generator if generator is not None else torch.Generator().manual_seed(seed)
     B, _, C3, h, w = first.shape
     dev = first.device
     cond = torch.zeros(B, frames, C3, h, w, device=dev, dtype=first.dtype)
     cond[:, :1] = first
     no_text = torch.zeros_like(text) if uncond_text is None else uncond_text.to(text)
-    guide = _guided_as_released if schedule.as_released else _guided
     x = (torch.randn((B, frames, C3, h, w), generator=gen) * sched.init_noise_sigma).to(dev, first.dtype)
     held = None if known is None else _held(known, schedule, first, frames)
-    old_x0, timesteps = None, sched.timesteps
-    for i, t in enumerate(timesteps):
+    old_x0 = None
+    for i, t in enumerate(sched.timesteps):
         tt = torch.full((B,), int(t), dtype=torch.long, device=dev)
         if held is not None:
             _hold(x, held, sched, tt, gen)
-        pred = guide(model, x, cond, text, no_text, tt, guidance).float()
-        if schedule.sampler == "dpm":   # the release's call: (output, old x0, t, t before, sample)
-            x, old_x0 = sched.step(pred, old_x0, t, timesteps[i - 1] if i > 0 else None, x, generator=gen,
-                                   return_dict=False)
-        else:
-            x = sched.step(pred, t, x, generator=gen).prev_sample
+        pred = schedule.guide(model, x, cond, text, no_text, tt, guidance).float()
+        x, old_x0 = schedule.step(sched, pred, i, x, old_x0, gen)
         x = x.to(first.dtype)           # as the release: latents stay in the model's dtype
     if held is not None:
         _hold(x, held, sched, None, gen)
-    return x + first if schedule.residual else x
+    return schedule.latents(x, first)
 
 
 def _held(known: Known, schedule: Schedule, first: torch.Tensor, frames: int) -> list[tuple]:
@@ -109,7 +87,7 @@ def _held(known: Known, schedule: Schedule, first: torch.Tensor, frames: int) ->
     if z.shape[1] != frames or z.shape[0] != first.shape[0] or z.shape[2:] != first.shape[2:]:
         raise ValueError(f"known latents {tuple(z.shape)}: expected [{first.shape[0]}, {frames}, "
                          f"{', '.join(map(str, first.shape[2:]))}] (the sample's shape)")
-    clean = z - first if schedule.residual else z
+    clean = schedule.clean(z, first)
     return [(idx, clean[idx]) for idx in known.regions()]
 
 
@@ -122,30 +100,3 @@ def _hold(x: torch.Tensor, held: list[tuple], sched, t: torch.Tensor | None, gen
             noise = torch.randn(clean.shape, generator=gen).to(clean.device, clean.dtype)
             x[idx] = sched.add_noise(clean, noise, t)
 
-
-def _guided(model, x, cond, text, no_text, t, g: Guidance) -> torch.Tensor:
-    full = model(batches.model_input(x, cond), text, t)
-    if g.off:
-        return full
-    image_only = model(batches.model_input(x, cond), no_text, t)
-    uncond = model(batches.model_input(x, torch.zeros_like(cond)), no_text, t)
-    return uncond + g.text * (full - image_only) + g.image * (image_only - uncond)
-
-
-def _guided_as_released(model, x, cond, text, no_text, t, g: Guidance) -> torch.Tensor:
-    """tesseract_pipeline.py's guidance: passes (empty prompt, image), (prompt, image) and (empty
-    prompt, no image); the first latent frame keeps the (prompt, image) prediction."""
-    text_on, image_on = g.text > 1.0, g.image > 1.0
-    full = model(batches.model_input(x, cond), text, t)
-    if not (text_on or image_on):
-        return full
-    image_only = model(batches.model_input(x, cond), no_text, t) if text_on else None
-    uncond = model(batches.model_input(x, torch.zeros_like(cond)), no_text, t) if image_on else None
-    if text_on and image_on:
-        pred = uncond + g.text * (full - image_only) + g.image * (image_only - uncond)
-    elif text_on:
-        pred = image_only + g.text * (full - image_only)
-    else:
-        pred = uncond + g.image * (full - uncond)
-    pred[:, 0] = full[:, 0]
-    return pred

@@ -105,8 +105,7 @@ class Trainer:
         torch.manual_seed(cfg.seed)
         self.model = RGBDNTransformer(mcfg)
         self.schedule = Schedule(cfg.objective)
-        if self.schedule.residual:
-            self.model.zero_output()
+        self.schedule.prepare_model(self.model)
         self.model.to(self.device)
         if cfg.grad_checkpointing:
             self.model.transformer.enable_gradient_checkpointing()
@@ -114,7 +113,7 @@ class Trainer:
         self.ema = {k: v.detach().clone() for k, v in self.model.state_dict().items()}
         self.opt = torch.optim.AdamW(self.model.parameters(), lr=cfg.lr, betas=cfg.betas,
                                      weight_decay=cfg.weight_decay)
-        self.sched = self.schedule.scheduler("ddpm")
+        self.sched = self.schedule.training_scheduler()
         self.text = _text_encoder(mcfg, cfg.t5)
         self.gen = torch.Generator().manual_seed(cfg.seed)
         self.step, self.epoch, self.batch_in_epoch = 0, 0, 0
@@ -176,7 +175,7 @@ class Trainer:
         slice; the loss is scaled so that DDP's gradient average is the global batch's gradient."""
         b = batches.make_batch(batch, self.codec, self.gen, augment=True)
         B = b.z.shape[0]
-        x0 = b.z - b.first if self.schedule.residual else b.z
+        x0 = self.schedule.clean(b.z, b.first)
         noise = torch.randn(x0.shape, generator=self.gen)
         t = torch.randint(0, self.schedule.train_steps, (B,), generator=self.gen)
         x_t = self.schedule.noisy(self.sched, x0, noise, t)

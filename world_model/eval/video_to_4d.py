@@ -28,7 +28,7 @@ def predict_geometry(model, schedule, codec, text_encoder, item: dict, seed: int
     b = batches.make_batch(batches.collate([item]), codec)
     words = [check_text(str(item[f]), f"clip {item.get('key')!r}: {f}") for f in ("instruction", "embodiment")]
     text = text_encoder([prompt(*words)])
-    uncond = text_encoder.unconditional(1) if schedule.as_released else None   # the empty prompt, as released
+    uncond = schedule.unconditional_text(text_encoder, 1)
     z = sample(model, schedule, b.cond[:, :1], b.z.shape[1], text, seed=seed, steps=steps, guidance=guidance,
                uncond_text=uncond, known=Known(b.z, ("rgb",)))
     video = batches.decode(codec, z)
