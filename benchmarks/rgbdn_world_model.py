@@ -366,51 +366,39 @@ def _loader_batches(trainer: Trainer, workers: int):
         epoch += 1
 
 
-def _prepared(trainer: Trainer, batch: dict) -> tuple:
-    """Everything Trainer.loss computes before the model (latents, noise, timesteps, text), so the
-    model's step can be timed alone on the same batch."""
-    b = B.make_batch(batch, trainer.codec, trainer.gen, augment=True)
-    x0 = b.z - b.first if trainer.schedule.residual else b.z
-    noise = torch.randn(x0.shape, generator=trainer.gen)
-    t = torch.randint(0, trainer.schedule.train_steps, (x0.shape[0],), generator=trainer.gen)
-    x_t = trainer.schedule.noisy(trainer.sched, x0, noise, t)
-    target = trainer.schedule.target(trainer.sched, x0, noise, t)
-    dev = trainer.device
-    return (B.model_input(x_t, b.cond).to(dev), trainer.text(b.prompts).to(dev), t.to(dev), target.to(dev),
-            b.mask.to(dev))
+class ForwardClock:
+    """Seconds spent inside a module's forward (hooks around it), summed over calls."""
 
+    def __init__(self, module: torch.nn.Module):
+        self.seconds, self._t0 = 0.0, 0.0
+        module.register_forward_pre_hook(lambda *_: setattr(self, "_t0", time.perf_counter()))
+        module.register_forward_hook(lambda *_: self._stop())
 
-def _model_step(trainer: Trainer, prepared: tuple) -> None:
-    x, text, t, target, mask = prepared
-    with torch.autocast(trainer.device.type, dtype=torch.bfloat16, enabled=trainer.cfg.precision == "bf16"):
-        pred = trainer.net(x, text, t)
-    per = (pred.float() - target).square().unflatten(2, (3, -1)).mean(dim=(1, 3, 4, 5))
-    trainer.update((per * mask).sum() / mask.sum().clamp_min(1))
+    def _stop(self) -> None:
+        self.seconds += time.perf_counter() - self._t0
 
 
 def feed_rate(data: str, cfg: TrainConfig, workers: int, steps: int, tmp: Path) -> dict:
-    """samples/s end to end (loader + batch preparation + step) and of the step alone on the same
-    batches (prepared beforehand), after one warm-up step each."""
+    """samples/s of `steps` training steps end to end (loader + batch preparation + step) and of the
+    model's step alone in the same steps, on the same batches: its forward (timed by hooks) and
+    Trainer.update (backward, clipping, AdamW, EMA). One warm-up step first (workers start)."""
     trainer = Trainer(data, tmp / f"feed_{workers}", cfg, device="cpu")
     it = _loader_batches(trainer, workers)
-    loss, _, _ = trainer.loss(next(it))               # warm-up: workers start, first shards open
+    loss, _, _ = trainer.loss(next(it))
     trainer.update(loss)
-    kept, t0 = [], time.perf_counter()
+    clock, update_s, t0 = ForwardClock(trainer.model), 0.0, time.perf_counter()
     for _ in range(steps):
-        kept.append(next(it))
-        loss, _, _ = trainer.loss(kept[-1])
+        loss, _, _ = trainer.loss(next(it))
+        t1 = time.perf_counter()
         trainer.update(loss)
-    end_to_end = time.perf_counter() - t0
-    prepared = [_prepared(trainer, b) for b in kept]
-    _model_step(trainer, prepared[0])
-    t0 = time.perf_counter()
-    for p in prepared:
-        _model_step(trainer, p)
-    alone = time.perf_counter() - t0
+        update_s += time.perf_counter() - t1
+    end_to_end, alone = time.perf_counter() - t0, clock.seconds + update_s
     n = steps * cfg.batch_size
     return {"workers": workers, "steps": steps, "batch": cfg.batch_size,
             "end_to_end_samples_per_s": round(n / end_to_end, 3), "model_only_samples_per_s": round(n / alone, 3),
-            "ratio": round(alone / end_to_end, 3), "torch_threads": torch.get_num_threads()}
+            "ratio": round(alone / end_to_end, 3),
+            "loader_and_prep_s_per_step": round((end_to_end - alone) / steps, 4),
+            "step_s": round(alone / steps, 4), "torch_threads": torch.get_num_threads()}
 
 
 def print_feed(rows: list[dict], cfg: TrainConfig) -> None:
