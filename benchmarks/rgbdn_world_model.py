@@ -378,37 +378,61 @@ class ForwardClock:
         self.seconds += time.perf_counter() - self._t0
 
 
+class TimedCall:
+    """A callable (the text encoder) that sums the seconds spent in its calls."""
+
+    def __init__(self, fn):
+        self.fn, self.seconds = fn, 0.0
+
+    def __call__(self, *a, **k):
+        t0 = time.perf_counter()
+        try:
+            return self.fn(*a, **k)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+
 def feed_rate(data: str, cfg: TrainConfig, workers: int, steps: int, tmp: Path) -> dict:
     """samples/s of `steps` training steps end to end (loader + batch preparation + step) and of the
     model's step alone in the same steps, on the same batches: its forward (timed by hooks) and
-    Trainer.update (backward, clipping, AdamW, EMA). One warm-up step first (workers start)."""
+    Trainer.update (backward, clipping, AdamW, EMA); and where the rest goes per step (waiting for
+    the loader, the text encoder, other batch preparation). One warm-up step first (workers start)."""
     trainer = Trainer(data, tmp / f"feed_{workers}", cfg, device="cpu")
     it = _loader_batches(trainer, workers)
     loss, _, _ = trainer.loss(next(it))
     trainer.update(loss)
-    clock, update_s, t0 = ForwardClock(trainer.model), 0.0, time.perf_counter()
+    clock, trainer.text = ForwardClock(trainer.model), TimedCall(trainer.text)
+    waits = {"loader": 0.0, "update": 0.0}
+    t0 = time.perf_counter()
     for _ in range(steps):
-        loss, _, _ = trainer.loss(next(it))
         t1 = time.perf_counter()
+        batch = next(it)
+        t2 = time.perf_counter()
+        loss, _, _ = trainer.loss(batch)
+        t3 = time.perf_counter()
         trainer.update(loss)
-        update_s += time.perf_counter() - t1
-    end_to_end, alone = time.perf_counter() - t0, clock.seconds + update_s
-    n = steps * cfg.batch_size
+        waits["loader"] += t2 - t1
+        waits["update"] += time.perf_counter() - t3
+    end_to_end, alone = time.perf_counter() - t0, clock.seconds + waits["update"]
+    n, per_step = steps * cfg.batch_size, lambda x: round(x / steps, 4)  # noqa: E731
     return {"workers": workers, "steps": steps, "batch": cfg.batch_size,
             "end_to_end_samples_per_s": round(n / end_to_end, 3), "model_only_samples_per_s": round(n / alone, 3),
-            "ratio": round(alone / end_to_end, 3),
-            "loader_and_prep_s_per_step": round((end_to_end - alone) / steps, 4),
-            "step_s": round(alone / steps, 4), "torch_threads": torch.get_num_threads()}
+            "ratio": round(alone / end_to_end, 3), "step_s": per_step(alone),
+            "loader_wait_s": per_step(waits["loader"]), "text_s": per_step(trainer.text.seconds),
+            "other_prep_s": per_step(end_to_end - alone - waits["loader"] - trainer.text.seconds),
+            "torch_threads": torch.get_num_threads()}
 
 
 def print_feed(rows: list[dict], cfg: TrainConfig) -> None:
     print(f"\ntraining throughput, {cfg.preset} preset ({cfg.frames}x{cfg.height}x{cfg.width}, batch "
-          f"{cfg.batch_size}), same batches\n")
-    print("| DataLoader workers | steps | end to end (samples/s) | step alone (samples/s) | end to end / alone |")
-    print("|---|---|---|---|---|")
+          f"{cfg.batch_size}), same batches; seconds per step\n")
+    print("| DataLoader workers | steps | end to end (samples/s) | step alone (samples/s) | end to end / alone "
+          "| step | loader wait | text encoder | other prep |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['workers']} | {r['steps']} | {r['end_to_end_samples_per_s']} | "
-              f"{r['model_only_samples_per_s']} | {r['ratio']:.2f} |")
+              f"{r['model_only_samples_per_s']} | {r['ratio']:.2f} | {r['step_s']} | {r['loader_wait_s']} | "
+              f"{r['text_s']} | {r['other_prep_s']} |")
 
 
 # -- command line --------------------------------------------------------------------------------

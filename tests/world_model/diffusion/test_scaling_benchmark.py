@@ -70,6 +70,7 @@ def test_scaling_json_and_plot(data, tmp_path):
     assert result["scaling"]["budget"] == {"minutes": 10.0, "max_steps": 2}
     feed = result["feed"][0]
     assert feed["workers"] == 0 and feed["end_to_end_samples_per_s"] > 0 and feed["model_only_samples_per_s"] > 0
+    assert feed["ratio"] <= 1 and min(feed["step_s"], feed["loader_wait_s"], feed["text_s"]) > 0
     img = cv2.imread(result["scaling"]["plot"])
     assert img is not None and img.shape[0] > 100 and img.shape[1] > 300
 
