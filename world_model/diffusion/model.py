@@ -1,5 +1,5 @@
-"""The RGB-DN video diffusion transformer (paper Sec. 4.1) on diffusers' CogVideoX blocks, and its
-size presets (DiT style: modules plus presets in one file; the noise schedule is schedule.py).
+"""The RGB-DN video diffusion transformer (paper Sec. 4.1) on diffusers' CogVideoX blocks (its size:
+model_config.py; the named sizes: presets.py; the noise schedule: schedule.py).
 
 Input per latent frame: [v_t, v_0, d_t, d_0, n_t, n_0], C channels each (the noisy and the first
 frame's latents of RGB, depth and normals). The backbone is diffusers' stock
@@ -14,56 +14,20 @@ checkpoint (`released.py` maps them).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict
 
 import torch
 from torch import nn
 
+from . import presets
+from .model_config import ModelConfig
 
-@dataclass(frozen=True)
-class ModelConfig:
-    layers: int
-    heads: int
-    head_dim: int
-    latent_channels: int            # C: channels per modality and latent frame
-    text_dim: int                   # width of the text encoder's token embeddings
-    max_text_tokens: int
-    time_embed_dim: int
-    sample_frames: int              # latent frames, height, width the RoPE grid is based on
-    sample_height: int
-    sample_width: int
-    patch: int = 2
-    dn_hidden: int | None = None    # DN head width (default: width / 4, as released)
-    learned_positions: bool = False  # CogVideoX-5b-I2V's learned positions beside RoPE (the release drops them)
-
-    @property
-    def width(self) -> int:
-        return self.heads * self.head_dim
-
-
-PRESETS: dict[str, ModelConfig] = {
-    # 2 CPU cores, minutes: pixel-unshuffle latents of 32x32 RGB-DN clips (C = 12), MiniLM text
-    "tiny": ModelConfig(layers=2, heads=2, head_dim=32, latent_channels=12, text_dim=384,
-                        max_text_tokens=32, time_embed_dim=64, sample_frames=9, sample_height=16,
-                        sample_width=16),
-    # a CPU-hours / small-GPU model on 64x64 clips
-    "small": ModelConfig(layers=8, heads=4, head_dim=64, latent_channels=12, text_dim=384,
-                         max_text_tokens=32, time_embed_dim=256, sample_frames=13, sample_height=32,
-                         sample_width=32),
-    # the paper's: CogVideoX-5b-I2V (42 layers, 48 x 64 heads, T5-XXL text, VAE latents of 16
-    # channels, 49 frames 480x640 -> 13 x 60 x 80 latents). RoPE only, as released: the release
-    # drops the base's learned positions (fixed to its 60 x 90 grid), so it trains and samples at
-    # 480x640 and other sizes; 60 x 90 stays the grid RoPE positions are cropped from.
-    "paper": ModelConfig(layers=42, heads=48, head_dim=64, latent_channels=16, text_dim=4096,
-                         max_text_tokens=226, time_embed_dim=512, sample_frames=13, sample_height=60,
-                         sample_width=90),
-}
+__all__ = ["ModelConfig", "RGBDNTransformer", "get_preset", "rotary_embedding"]
 
 
 def get_preset(name: str, **overrides) -> ModelConfig:
-    if name not in PRESETS:
-        raise ValueError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}")
-    return replace(PRESETS[name], **overrides)
+    """The named preset's model size with `overrides` (presets.py holds the presets)."""
+    return presets.model_config(name, **overrides)
 
 
 class Conv3DNet(nn.Module):

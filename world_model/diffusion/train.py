@@ -21,7 +21,7 @@ import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
@@ -30,53 +30,22 @@ from dataengine.api import InputError, RunLock, atomic_write_bytes, save_checkpo
 
 from . import batches
 from . import distributed as D
-from .codec import CogVideoXVAE, PixelUnshuffle
+from . import presets
 from .curves import Curves
 from .keyframes import KeyframeClips, check_keyframe_count
-from .model import RGBDNTransformer, get_preset
+from .model import RGBDNTransformer
 from .schedule import Schedule
 from .resume import restore_point
+from .train_config import TrainConfig
 from .train_state import check_run_folder, flatten_optimizer, keep_metrics_until
+
+__all__ = ["TRAIN_PRESETS", "NonFiniteError", "TrainConfig", "Trainer", "run_identity", "train"]
 
 PRECISIONS = ("fp32", "bf16")
 
 
-@dataclass(frozen=True)
-class TrainConfig:
-    preset: str = "tiny"
-    frames: int = 9                 # frames per clip (evenly spaced over the episode)
-    height: int = 32
-    width: int = 32
-    batch_size: int = 4
-    lr: float = 3e-4
-    betas: tuple[float, float] = (0.9, 0.95)
-    weight_decay: float = 1e-3
-    warmup: int = 20
-    grad_clip: float = 1.0
-    ema: float = 0.99
-    text_dropout: float = 0.1
-    objective: str = "residual"
-    modalities: tuple[str, ...] = ("rgb", "depth", "normal")   # ("rgb",): the RGB-only twin (Table 2)
-    keyframes: bool = False         # clips = the first frame + the keyframes fitted to `frames` (keyframes.py)
-    precision: str = "fp32"         # "bf16": the forward under bf16 autocast (weights and optimizer fp32)
-    grad_checkpointing: bool = False   # recompute the transformer blocks' activations in backward
-    parallel: str = "ddp"           # under torchrun: "ddp" or "fsdp" (not part of the run's identity)
-    checkpoint_every: int = 100
-    seed: int = 0
-    vae: str | None = None          # a local AutoencoderKLCogVideoX folder (full-size presets)
-    t5: str | None = None           # a local T5 encoder folder (the paper preset's text)
-    model: dict = field(default_factory=dict)   # ModelConfig overrides (tests: smaller still)
-
-
-TRAIN_PRESETS = {
-    "tiny": TrainConfig(),
-    "small": TrainConfig(preset="small", frames=13, height=64, width=64, lr=2e-4),
-    # as released (train_i2v_depth_normal_sft.sh): no EMA (ema 0: the "ema" weights are the
-    # model's), no text dropout (its guidance's "without text" is the empty prompt's embedding)
-    "paper": TrainConfig(preset="paper", frames=49, height=480, width=640, batch_size=1, lr=5e-5,
-                         warmup=200, ema=0.0, text_dropout=0.0, objective="release", precision="bf16",
-                         grad_checkpointing=True, parallel="fsdp", checkpoint_every=1000),
-}
+# each preset's training config (presets.py holds the one table)
+TRAIN_PRESETS = {name: p.train for name, p in presets.PRESETS.items()}
 
 
 class NonFiniteError(InputError):
@@ -97,8 +66,8 @@ class Trainer:
         _check_config(cfg)
         self.rank, self.world = D.init_distributed()
         self.device = _device(device, self.world)
-        self.codec = self._codec()
-        mcfg = get_preset(cfg.preset, **cfg.model)
+        self.codec = presets.get(cfg.preset).training_codec(cfg.vae)
+        mcfg = presets.model_config(cfg.preset, **cfg.model)
         if mcfg.latent_channels != self.codec.channels:
             raise InputError(f"preset {cfg.preset!r} has {mcfg.latent_channels} latent channels, the codec "
                              f"{self.codec.describe()['name']} gives {self.codec.channels}")
@@ -117,14 +86,6 @@ class Trainer:
         self.text = _text_encoder(mcfg, cfg.t5)
         self.gen = torch.Generator().manual_seed(cfg.seed)
         self.step, self.epoch, self.batch_in_epoch = 0, 0, 0
-
-    def _codec(self):
-        if self.cfg.vae:
-            return CogVideoXVAE(self.cfg.vae)
-        if self.cfg.preset == "paper":
-            raise InputError("the paper preset trains on CogVideoX VAE latents: give --vae DIR "
-                             "(a local AutoencoderKLCogVideoX folder, e.g. CogVideoX-5b-I2V/vae)")
-        return PixelUnshuffle(2)
 
     # -- data ----------------------------------------------------------------------------------
     def dataset(self):

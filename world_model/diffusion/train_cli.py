@@ -9,7 +9,8 @@ from dataengine.api import InputError
 
 from . import batches
 from .distributed import PARALLEL
-from .train import TRAIN_PRESETS, train
+from .presets import PRESETS
+from .train import train
 
 
 def _size(text: str) -> tuple[int, int, int]:
@@ -25,7 +26,8 @@ def add_arguments(p) -> None:
     p.add_argument("--weights", type=float, nargs="+", help="sampling rate per dataset (default: equal)")
     p.add_argument("--sizes", nargs="+", help="HxWxFRAMES per dataset (default: the preset's), e.g. "
                    "32x32x9 48x64x5; batches hold clips of one size")
-    p.add_argument("--preset", default="tiny", choices=sorted(TRAIN_PRESETS), help="model and run preset")
+    p.add_argument("--preset", default="tiny", choices=sorted(PRESETS), help="model, run and codec preset "
+                   "(presets.py)")
     p.add_argument("--out", required=True, type=Path, help="run folder (config, checkpoints, metrics)")
     p.add_argument("--max-steps", type=int, required=True, help="stop after N optimizer steps in all")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
@@ -53,7 +55,7 @@ def run(args) -> int:
 
     if args.max_steps < 1:
         raise InputError(f"--max-steps must be at least 1, got {args.max_steps}")
-    cfg = TRAIN_PRESETS[args.preset]
+    cfg = PRESETS[args.preset].train
     overrides = {k: v for k, v in (("batch_size", args.batch_size), ("seed", args.seed), ("vae", args.vae),
                                    ("t5", args.t5), ("parallel", args.parallel),
                                    ("modalities", args.modalities and batches.check_modalities(args.modalities)))

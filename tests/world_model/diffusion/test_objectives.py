@@ -50,7 +50,7 @@ def test_the_training_target_follows_the_prediction_type():
 
 
 def test_no_caller_compares_an_objective_name():
-    pattern = re.compile(r"objective\s*[!=]=|==\s*\"(residual|release|paper)\"|\.residual\b")
+    pattern = re.compile(r"objective\s*[!=]=|==\s*\"(residual|release|paper)\"|\.residual\b|preset\s*==")
     hits = [f"{p.relative_to(PACKAGE)}:{n}" for p in PACKAGE.rglob("*.py") if p.name != "schedule.py"
             for n, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]
     assert hits == []
