@@ -102,6 +102,60 @@ def step_timing(preset: str, steps: int = 3, device: str = "cpu") -> dict:
             "peak_gpu_GB": round(torch.cuda.max_memory_allocated(dev) / 2**30, 2) if dev.type == "cuda" else None}
 
 
+def profile_step(preset: str, steps: int = 2, overrides: dict | None = None) -> dict:
+    """Where a CPU training step's time goes (forward + backward + AdamW on step_timing's batch,
+    one warm-up step): the step's time without the profiler, then torch.profiler's top operators by
+    self CPU time, and the forward's split between the backbone and the DN head (forward hooks)."""
+    from torch.profiler import ProfilerActivity, profile
+
+    cfg = TRAIN_PRESETS[preset]
+    m = get_preset(preset, **(overrides or {}))
+    torch.manual_seed(0)
+    model = RGBDNTransformer(m)
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    x = torch.randn(cfg.batch_size, cfg.frames, 6 * m.latent_channels, cfg.height // 2, cfg.width // 2)
+    text = torch.randn(cfg.batch_size, m.max_text_tokens, m.text_dim)
+    t = torch.randint(0, 1000, (cfg.batch_size,))
+    clocks = {name: ForwardClock(getattr(model, name)) for name in ("transformer", "dn_out_proj", "dn_out")}
+
+    def step():
+        loss = model(x, text, t).square().mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    step()
+    for c in clocks.values():
+        c.seconds = 0.0
+    t0 = time.perf_counter()
+    for _ in range(steps):                  # unprofiled: the profiler's own cost is large on small ops
+        step()
+    total = (time.perf_counter() - t0) / steps
+    forward = {k: round(c.seconds / steps, 3) for k, c in clocks.items()}
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(steps):
+            step()
+    ops = sorted(prof.key_averages(), key=lambda e: e.self_cpu_time_total, reverse=True)
+    all_self = sum(e.self_cpu_time_total for e in ops) or 1
+    params = sum(p.numel() for p in model.parameters())
+    return {"preset": preset, "step_s": round(total, 3), "params_M": round(params / 1e6, 2),
+            "shape": f"{cfg.batch_size}x{cfg.frames}x{cfg.height}x{cfg.width}",
+            "forward_s": forward,
+            "top_ops": [{"op": e.key, "share": round(e.self_cpu_time_total / all_self, 3),
+                         "calls": e.count // steps} for e in ops[:10]]}
+
+
+def print_profile(p: dict) -> None:
+    f = p["forward_s"]
+    print(f"\n{p['preset']}: {p['params_M']} M params, batch {p['shape']}, {p['step_s']} s per step (unprofiled); "
+          f"forward: backbone {f['transformer']} s (its DN hook included), DN conv {f['dn_out_proj']} s, "
+          f"DN MLP {f['dn_out']} s\n")
+    print("| operator (self CPU) | share | calls per step |")
+    print("|---|---|---|")
+    for o in p["top_ops"]:
+        print(f"| {o['op']} | {o['share']:.1%} | {o['calls']} |")
+
+
 def _sync(dev: torch.device) -> None:
     if dev.type == "cuda":
         torch.cuda.synchronize(dev)
@@ -454,6 +508,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--device", default="cpu", help="where the step timing runs (cuda for the paper preset)")
     ap.add_argument("--skip-quality", action="store_true",
                     help="no training for quality: step timing (e.g. on a GPU machine) and --feed only")
+    ap.add_argument("--profile", action="store_true", help="profile a training step of each of --presets")
     ap.add_argument("--preset", default="tiny", help="the preset trained for quality (and --scaling, --feed)")
     ap.add_argument("--train-config", help="JSON object of TrainConfig overrides, e.g. '{\"batch_size\": 2}'")
     ap.add_argument("--scaling", action="store_true", help="train on growing shares of the data (--shares)")
@@ -522,6 +577,11 @@ def run_scaling(args) -> dict:
 
 
 def run_default(args) -> dict:
+    if args.profile:
+        profiles = [profile_step(p) for p in args.presets]
+        for p in profiles:
+            print_profile(p)
+        return {"profiles": profiles}
     timing = [step_timing(p, device=args.device) for p in args.presets]
     print("| preset | params (M) | batch x frames x size | device, precision | step (s) | clips/s | "
           "peak RSS (GB) | peak GPU (GB) |")
