@@ -24,6 +24,7 @@ from pydantic import Field
 from dataengine.api import Finite, InputError, SafeName, Strict, TensorEntry, entries_of, validate
 
 from .model import ModelConfig
+from .schedule import OBJECTIVES
 
 MAX_PARAMETERS = 6_500_000_000
 MAX_CLIP_TOKENS = 20_000
@@ -67,7 +68,7 @@ class TrainSection(Strict):
     grad_clip: float = Finite(gt=0)
     ema: float = Finite(ge=0, le=1)
     text_dropout: float = Finite(ge=0, le=1)
-    objective: Literal["paper", "release", "residual"]
+    objective: Literal[tuple(OBJECTIVES)]
     modalities: list[Modality] = Field(["rgb", "depth", "normal"], min_length=1, max_length=3)
     keyframes: bool = False
     precision: Literal["fp32", "bf16"] = "fp32"

@@ -60,7 +60,6 @@ RELEASE_DPM = dict(num_train_timesteps=1000, beta_start=0.00085, beta_end=0.012,
                    clip_sample=False, clip_sample_range=1.0, sample_max_value=1.0, set_alpha_to_one=True,
                    steps_offset=0, prediction_type="v_prediction", rescale_betas_zero_snr=True,
                    snr_shift_scale=1.0, timestep_spacing="trailing")
-SAMPLERS = {name: o.sampler for name, o in OBJECTIVES.items()}
 
 
 @dataclass(frozen=True)
@@ -68,7 +67,7 @@ class Schedule:
     objective: str = "residual"
     train_steps: int = 1000
     sample_steps: int = 50
-    sampler: str | None = None      # "dpm", "ddim" or "ddpm"; None: the objective's (SAMPLERS)
+    sampler: str | None = None      # "dpm", "ddim" or "ddpm"; None: the objective's
 
     def __post_init__(self):
         if self.objective not in OBJECTIVES:
