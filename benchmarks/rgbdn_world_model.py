@@ -49,7 +49,7 @@ import torch
 from dataengine.errors import DataEngineError, InputError
 from world_model.diffusion import batches as B
 from world_model.diffusion import evaluate as E
-from world_model.diffusion.generate import load_run
+from world_model.diffusion.runs import load_run
 from world_model.diffusion.model import RGBDNTransformer, get_preset
 from world_model.diffusion.sample import Guidance
 from world_model.diffusion.train import TRAIN_PRESETS, TrainConfig, Trainer, train
@@ -523,8 +523,14 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--workers", type=int, nargs="+", default=[0, 2],
                     help="DataLoader workers for --feed (0: world-model train's; 2: docs/loader.md's)")
     ap.add_argument("--feed-steps", type=int, default=20)
+    ap.add_argument("--threads", type=int, help="torch intra-op threads (default: torch's; 1 suits `tiny` on a "
+                    "shared 2-core machine, docs/design/cpu_presets.md)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
+    if args.threads is not None:
+        if args.threads < 1:
+            ap.error("--threads must be at least 1")
+        torch.set_num_threads(args.threads)
     default = "world_model" if args.scaling else "quickstart"
     args.data = args.data or ROOT / "data" / default
     args.recipe = args.recipe or ROOT / "recipes" / f"{default}.yaml"
@@ -568,7 +574,8 @@ def run_scaling(args) -> dict:
     if args.feed:
         print_feed(out["feed"], cfg)
     out["scaling"] = {"preset": cfg.preset, "train_config": dataclasses.asdict(cfg), "data": data,
-                      "budget": {"minutes": args.minutes, "max_steps": args.max_steps}, "rows": rows}
+                      "budget": {"minutes": args.minutes, "max_steps": args.max_steps},
+                      "torch_threads": torch.get_num_threads(), "rows": rows}
     if args.plot:
         plot_scaling(rows, args.plot)
         out["scaling"]["plot"] = str(args.plot)

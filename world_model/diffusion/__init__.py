@@ -8,5 +8,6 @@ behaviour) · guidance.py (the two guidance rules) · batches.py (items to model
 (the loop) · train_config.py (TrainConfig) · train_cli.py (`world-model train`) · train_state.py
 (optimizer state and run identity in checkpoints) · distributed.py (DDP, FSDP) · curves.py (the
 --rrd recording) · sample.py (the one sampler; inpainting an option) · generate.py and
-sample_clips.py (`world-model generate` / `sample`) · evaluate.py (moving-pixel scores).
+sample_clips.py (`world-model generate` / `sample`) · runs.py (a run or released folder loaded for
+sampling: load_run, load_pipeline) · evaluate.py (moving-pixel scores).
 """

@@ -38,53 +38,13 @@ from world_model.text_input import check_text
 
 from . import batches
 from . import modalities as M
-from .codec import make_codec
 from .first_frame import DEFAULT_DEPTH_SCALE, frame_item, read_first_frame
-from .model import ModelConfig, RGBDNTransformer
 from .output_checks import check_sampled
-from .pipeline import TesserActPipeline
+from .runs import load_pipeline, run_modalities
 from .sample import Guidance
-from .schedule import Schedule
-from world_model.common.text import MiniLMText, T5Text, prompt
+from world_model.common.text import prompt
 
 FOV_DEG = 60.0   # a single image carries no intrinsics: K is assumed (and said so in the sample)
-
-
-def load_run(run: Path, weights: str = "ema"):
-    """(model in eval mode, schedule, codec, text encoder, train config dict, checkpoint folder).
-    The run folder is untrusted: its config is checked (run_config.py) and its weights' header
-    compared with the model the config describes before anything is built or loaded."""
-    from dataengine.api import latest_checkpoint
-
-    from .pipeline import is_released_folder, load_released_run
-    from .run_config import checked_weights
-
-    if is_released_folder(run):     # a released TesserAct / CogVideoX-5b-I2V folder (pipeline.py)
-        return load_released_run(run)
-    ckpt = latest_checkpoint(run)
-    if ckpt is None:
-        raise InputError(f"{run}: no checkpoint (train first: world-model train DATA --out {run} ...)")
-    rc, mcfg, state, train_cfg = checked_weights(ckpt, weights)
-    codec = make_codec(rc.codec.model_dump())
-    if codec.channels != mcfg.latent_channels:
-        raise InputError(f"{ckpt / 'config.json'}: model.latent_channels {mcfg.latent_channels}, the codec "
-                         f"{rc.codec.name} gives {codec.channels}")
-    text = T5Text(rc.text.folder, mcfg.max_text_tokens) if rc.text.folder else MiniLMText(mcfg.max_text_tokens)
-    if text.dim != mcfg.text_dim:
-        raise InputError(f"{ckpt / 'config.json'}: model.text_dim {mcfg.text_dim}, the text encoder gives {text.dim}")
-    model = RGBDNTransformer(mcfg)
-    model.load_state_dict(state)
-    return model.eval(), Schedule(rc.train.objective), codec, text, train_cfg, ckpt
-
-
-def load_pipeline(run: Path) -> TesserActPipeline:
-    """The run (or released folder) as a TesserActPipeline (pipeline.py)."""
-    return TesserActPipeline.from_loaded(load_run(run), run)
-
-
-def run_modalities(train_cfg: dict) -> tuple[str, ...]:
-    """What a run learnt (runs from before the option learnt all three)."""
-    return tuple(train_cfg.get("modalities", batches.MODALITIES))
 
 
 def first_frame(image: Path, depth: Path | None, normal: Path | None, size: tuple[int, int],

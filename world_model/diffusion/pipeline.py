@@ -2,7 +2,7 @@
 folder or a released TesserAct checkpoint folder alike.
 
     pipe = TesserActPipeline.from_pretrained("CogVideoX-5b-I2V-tesseract")   # a released folder
-    pipe = generate.load_pipeline("runs/paper")                               # a training run
+    pipe = runs.load_pipeline("runs/paper")                                   # a training run
     out = pipe(image, "pick up the apple Google Robot", depth=d, normal=n, num_frames=49,
                guidance=Guidance(7.5, 1.5), generator=torch.Generator().manual_seed(0))
     out.rgb [T, H, W, 3] uint8 · out.depth [T, H, W] relative (0 = near) · out.normal [T, H, W, 3]
@@ -96,7 +96,7 @@ def released_parts(folder: Path) -> ReleasedParts:
 
 
 def load_released_run(folder: Path, device="cpu", dtype=torch.float32):
-    """What `generate.load_run` returns, for a released folder: (model, schedule, codec, text
+    """What `runs.load_run` returns, for a released folder: (model, schedule, codec, text
     encoder, config dict, transformer folder)."""
     from .codec import CogVideoXVAE
     from .released import load_released
@@ -136,17 +136,17 @@ class TesserActPipeline:
     @classmethod
     def from_pretrained(cls, folder: str | Path, device="cpu", dtype=torch.float32) -> "TesserActPipeline":
         """A released folder (this module's docstring). A training run folder opens with
-        `generate.load_pipeline(run)` (run folders are generate.load_run's, which imports this)."""
+        `runs.load_pipeline(run)` (run folders are runs.load_run's, which imports this)."""
         folder = Path(folder)
         if not is_released_folder(folder):
             raise InputError(f"{folder}: not a released TesserAct folder (no CogVideoX transformer config.json "
                              "here or in transformer/); a training run folder opens with "
-                             "world_model.diffusion.generate.load_pipeline(run)")
+                             "world_model.diffusion.runs.load_pipeline(run)")
         return cls.from_loaded(load_released_run(folder, device, dtype), folder)
 
     @classmethod
     def from_loaded(cls, loaded: tuple, source: Path) -> "TesserActPipeline":
-        """From what `generate.load_run` / `load_released_run` return."""
+        """From what `runs.load_run` / `load_released_run` return."""
         return cls(*loaded[:5], source, loaded[5])
 
     @property

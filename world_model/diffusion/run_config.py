@@ -12,6 +12,7 @@ first, field by field and then as a whole, so that no run folder asks for more t
 Unknown keys, wrong types (a string for a number, 1.5 for a count), an unknown objective or codec,
 a missing section: one InputError naming the file and the field. `expected_tensors` gives the
 tensors a checkpoint of the model must hold, for dataengine/models/safetensors_header.py.
+`RUN_KIND` is how world_model/common/run_folder.py opens such a run (diffusion/runs.py builds it).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from typing import Annotated, Literal, Union
 from pydantic import Field
 
 from dataengine.api import Finite, InputError, SafeName, Strict, TensorEntry, entries_of, validate
+from world_model.common.run_folder import RunKind, register
 
 from .model import ModelConfig
 from .schedule import OBJECTIVES
@@ -162,27 +164,10 @@ def expected_tensors(mcfg: ModelConfig, where: Path | str) -> dict[str, TensorEn
     return entries_of(state)
 
 
-def checked_weights(ckpt: Path, weights: str = "ema"):
-    """(checked config, ModelConfig, the `weights` state dict, the train section as stored) of a
-    checkpoint folder: config first, then the safetensors header against the model it describes,
-    then the tensors, which must be finite."""
-    from dataengine.api import load_checkpoint, read_config
-
-    if weights not in ("model", "ema"):
-        raise ValueError(f"weights must be 'model' or 'ema', got {weights!r}")
-    where = Path(ckpt) / "config.json"
-    config = read_config(ckpt)
-    rc = parse_run_config(config, where)
-    mcfg = model_config_of(rc)
-    tensors, _, _ = load_checkpoint(ckpt, (weights,), {weights: expected_tensors(mcfg, where)})
-    check_finite(tensors[weights], Path(ckpt) / f"{weights}.safetensors")
-    return rc, mcfg, tensors[weights], config["train"]
+def run_tensors(rc: RunConfig, where: Path | str) -> dict[str, TensorEntry]:
+    """The tensors each weights file (model, ema) of a checkpoint with config `rc` holds."""
+    return expected_tensors(model_config_of(rc), where)
 
 
-def check_finite(state: dict, path: Path) -> None:
-    """InputError naming the first tensor holding NaN or inf (a diverged training's weights)."""
-    import torch
-
-    for name, value in state.items():
-        if value.is_floating_point() and not bool(torch.isfinite(value).all()):
-            raise InputError(f"{path}: tensor {name} holds NaN or inf values (weights of a diverged training?)")
+RUN_KIND = register(RunKind("world-model", None, parse_run_config, run_tensors,
+                            "train one with `world-model train DATA --out RUN ...`", files=("ema",)))

@@ -20,7 +20,7 @@ from world_model.arg_bounds import MAX_SEED, distinct
 from world_model.outputs_guard import check_new_folder
 
 from .evaluate import predict
-from .generate import load_run, run_modalities
+from .runs import load_run, run_modalities
 from .sample import Guidance
 
 

@@ -278,7 +278,7 @@ def evaluate_table2(run: Path, data: str, split: str | None = "val", samples_per
     from dataengine.api import InputError
     from world_model.diffusion.clip_checks import check_clip
     from world_model.diffusion.evaluate import predict
-    from world_model.diffusion.generate import load_run, run_modalities
+    from world_model.diffusion.runs import load_run, run_modalities
 
     from .fvd import FVDSet
 

@@ -163,7 +163,7 @@ class Methods:
     """Each method's depth and normals for a source clip (see the module docstring)."""
 
     def __init__(self, run, steps: int | None, estimators=None):
-        from world_model.diffusion.generate import load_run
+        from world_model.diffusion.runs import load_run
 
         self.model, self.schedule, self.codec, self.text, self.cfg, self.ckpt = load_run(run)
         self.steps, self.estimators = steps, estimators

@@ -1,6 +1,7 @@
 """A 4D Point-E run's checkpoint config.json (train.py's `train_pointe`), typed and bounded before
 `PointESampler` builds anything (dataengine/models/typed_config.py): at most MAX_TOKENS point tokens
-(frames x points; the paper's 4 x 8192), MAX_PARAMETERS weights, the text width MiniLM gives."""
+(frames x points; the paper's 4 x 8192), MAX_PARAMETERS weights, the text width MiniLM gives.
+`RUN_KIND`: how world_model/common/run_folder.py opens such a run."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from pathlib import Path
 from pydantic import Field
 
 from dataengine.api import Finite, InputError, Strict, TensorEntry, entries_of, validate
+from world_model.common.run_folder import RunKind, register
 
 MAX_TOKENS = 32_768
 MAX_PARAMETERS = 500_000_000
@@ -69,3 +71,17 @@ def expected_tensors(model_cfg, where: Path | str) -> dict[str, TensorEntry]:
         raise InputError(f"{where}: pointe.model describes more than {MAX_PARAMETERS:,} weights")
     with torch.device("meta"):
         return entries_of(PointE4D(model_cfg).state_dict())
+
+
+def model_config_of(rc: PointERunConfig):
+    from .model import PointEConfig
+
+    return PointEConfig(**rc.pointe.model.model_dump())
+
+
+def run_tensors(rc: PointERunConfig, where: Path | str) -> dict[str, TensorEntry]:
+    return expected_tensors(model_config_of(rc), where)
+
+
+RUN_KIND = register(RunKind("4D Point-E", "pointe", parse_pointe_config, run_tensors,
+                            "train one with benchmarks/table2.py or world_model.pointe.train.train_pointe"))

@@ -8,39 +8,29 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dataengine.api import InputError
-
 from .clouds import Normaliser, cloud_frames, first_image, pooled_text
-from .model import PointE4D, PointEConfig
+from .model import PointE4D
 from .schedule import SAMPLE_STEPS, sample_scheduler
 
 
 class PointESampler:
     def __init__(self, run: Path):
-        from dataengine.api import latest_checkpoint, load_checkpoint, read_config
+        """RUN's newest checkpoint, opened as run_config.RUN_KIND (world_model/common/run_folder.py)."""
+        from world_model.common.run_folder import open_run
         from world_model.common.text import MiniLMText
 
-        from .run_config import expected_tensors, parse_pointe_config
+        from .run_config import RUN_KIND, model_config_of
 
-        ckpt = latest_checkpoint(run)
-        if ckpt is None:
-            raise InputError(f"{run}: no 4D Point-E checkpoint (train one first: benchmarks/table2.py or "
-                             "world_model.pointe.train.train_pointe)")
-        config = read_config(ckpt)
-        if "pointe" not in config:
-            raise InputError(f"{ckpt}: not a 4D Point-E checkpoint (its config has no 'pointe' entry)")
-        rc = parse_pointe_config(config, ckpt / "config.json")       # checked before anything is built
-        self.train_config = config["pointe"]
-        self.cfg = PointEConfig(**rc.pointe.model.model_dump())
-        expected = expected_tensors(self.cfg, ckpt / "config.json")
-        tensors, _, _ = load_checkpoint(ckpt, ("model",), {"model": expected})
+        opened = open_run(run, RUN_KIND)
+        self.train_config = opened.config["pointe"]
+        self.cfg = model_config_of(opened.typed)
         self.model = PointE4D(self.cfg)
-        self.model.load_state_dict(tensors["model"])
+        self.model.load_state_dict(opened.tensors["model"])
         self.model.eval()
-        n = config["normaliser"]
-        self.norm = Normaliser(tuple(n["centre"]), float(n["scale"]))
+        n = opened.typed.normaliser
+        self.norm = Normaliser(tuple(n.centre), float(n.scale))
         self.text = MiniLMText(32)
-        self.checkpoint, self.parameters = ckpt, self.model.num_parameters()
+        self.checkpoint, self.parameters = opened.checkpoint, self.model.num_parameters()
 
     def frames(self, clip_frames: int) -> np.ndarray:
         return cloud_frames(clip_frames, self.cfg.frames)

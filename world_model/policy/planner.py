@@ -45,7 +45,7 @@ class WorldModelPlanner:
 
     @property
     def modalities(self) -> tuple[str, ...]:
-        from world_model.diffusion.generate import run_modalities
+        from world_model.diffusion.runs import run_modalities
 
         return run_modalities(self.train_cfg)
 
@@ -101,7 +101,7 @@ def load_planner(run: Path, steps: int | None = None, guidance=None, keep_static
     """A keyframe world-model run (world-model train DATA --keyframes) as a planner; InputError
     naming the run when it was not trained on keyframe clips (its frames would be evenly spaced
     over the episode, not the keyframes an inverse dynamics policy acts on)."""
-    from world_model.diffusion.generate import load_run
+    from world_model.diffusion.runs import load_run
 
     model, schedule, codec, text, train_cfg, ckpt = load_run(Path(run))
     if not train_cfg.get("keyframes", False):

@@ -6,7 +6,8 @@ protocol.REGISTRY): the fields of another model are refused.
 Bounds: every size a model takes (its config's fields: points, widths, channels, ...) and the rendered image
 (MAX_SIDE pixels a side), so that no run folder asks for more than MAX_PARAMETERS weights (counted
 on the meta device) or a render past 1024x1024; camera and task names are plain names (no `/`,
-`..`), each camera one the PyBullet scenes have.
+`..`), each camera one the PyBullet scenes have. `RUN_KIND`: how world_model/common/run_folder.py
+opens such a run.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from typing import Annotated
 from pydantic import Field, create_model
 
 from dataengine.api import Finite, InputError, SafeName, Strict, TensorEntry, entries_of, validate
+from world_model.common.run_folder import RunKind, register
 
 from .base import PolicyConfig
 from .protocol import config_class, without_nulls
@@ -101,3 +103,11 @@ def expected_tensors(policy: PolicyConfig, where: Path | str) -> dict[str, Tenso
     if count > MAX_PARAMETERS:
         raise InputError(f"{where}: policy describes {count:,} weights, more than the {MAX_PARAMETERS:,} allowed")
     return entries_of(state)
+
+
+def run_tensors(rc: PolicyRunConfig, where: Path | str) -> dict[str, TensorEntry]:
+    return expected_tensors(rc.policy, where)
+
+
+RUN_KIND = register(RunKind("policy", "policy", parse_policy_config, run_tensors,
+                            "train one with `world-model policy train DATA --model ... --out RUN`"))

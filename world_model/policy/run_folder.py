@@ -12,12 +12,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dataengine.api import (InputError, atomic_write_bytes, latest_checkpoint, load_checkpoint, read_config,
-                            save_checkpoint)
+from dataengine.api import InputError, atomic_write_bytes, latest_checkpoint, read_config, save_checkpoint
+from world_model.common.run_folder import open_run
 
 from .actions import ActionCodec
 from .protocol import PolicyModel
-from .run_config import expected_tensors, parse_policy_config
+from .run_config import RUN_KIND
 from .states import State
 from .text import InstructionEmbedder
 
@@ -59,26 +59,30 @@ class LoadedPolicy:
 
 
 def load_policy(run: Path, embed: InstructionEmbedder | None = None) -> LoadedPolicy:
-    """The newest checkpoint of RUN as a policy; InputError naming RUN when it holds none (a
-    per-task run folder, whose subfolders are runs, is per_task.load_run's), and naming the file
-    and field when its config or weights are not what a policy run holds (run_config.py)."""
-    run = Path(run)
-    folder = latest_checkpoint(run) if run.is_dir() else None
-    if folder is None:
-        raise InputError(f"{run}: not a policy run folder (no checkpoints/latest; train one with "
-                         "`world-model policy train DATA --model ... --out RUN`)")
-    where, raw = folder / "config.json", read_config(folder)
-    rc = parse_policy_config(raw, where)
-    policy = rc.policy
+    """The newest checkpoint of RUN as a policy, opened as run_config.RUN_KIND
+    (world_model/common/run_folder.py): InputError naming RUN when it holds none (a per-task run
+    folder, whose subfolders are runs, is per_task.load_run's), and naming the file and field when
+    its config or weights are not what a policy run holds."""
     try:
-        tensors, config, _ = load_checkpoint(folder, ("model",), {"model": expected_tensors(policy, where)})
-    except InputError as exc:
-        hint = ("; it was trained before the half-turn twin logit (its codec has no 'half_turn_twins': "
-                "10 outputs, this version's models 11, world_model/policy/actions.py): train it again"
-                if "half_turn_twins" not in raw["codec"] else "")
+        opened = open_run(run, RUN_KIND)
+    except InputError as exc:          # weights that do not match: maybe a run from before the twin logit
+        hint = _pre_twin_hint(Path(run)) if "model.safetensors" in str(exc) else ""
         raise InputError(f"{exc}{hint}") from None
+    policy = opened.typed.policy
     model = policy.build()
-    model.load_state_dict(tensors["model"])       # names and shapes checked from the header
+    model.load_state_dict(opened.tensors["model"])       # names and shapes checked from the header
     model.eval()
-    return LoadedPolicy(policy.display_name(), model, ActionCodec(**raw["codec"]), config,
+    return LoadedPolicy(policy.display_name(), model, ActionCodec(**opened.config["codec"]), opened.config,
                         embed or InstructionEmbedder())
+
+
+def _pre_twin_hint(run: Path) -> str:
+    """Why a run trained before the half-turn twin logit does not load (its codec lacks the flag)."""
+    try:
+        codec = read_config(latest_checkpoint(run)).get("codec")
+    except (InputError, TypeError):       # no checkpoint or no readable config: the error says so
+        return ""
+    if not isinstance(codec, dict) or "half_turn_twins" in codec:
+        return ""
+    return ("; it was trained before the half-turn twin logit (its codec has no 'half_turn_twins': "
+            "10 outputs, this version's models 11, world_model/policy/actions.py): train it again")

@@ -85,7 +85,7 @@ def test_a_missing_part_is_named(released, first_png, tmp_path, capsys):
 
 
 def test_the_pipeline_object(released, tmp_path):
-    from world_model.diffusion.generate import load_pipeline
+    from world_model.diffusion.runs import load_pipeline
 
     pipe = TesserActPipeline.from_pretrained(released)
     assert load_pipeline(released).checkpoint == pipe.checkpoint

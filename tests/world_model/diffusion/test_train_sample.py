@@ -217,7 +217,7 @@ def test_an_rgb_only_run_learns_and_predicts_rgb_alone(built_dataset, tmp_path, 
     from dataengine import open_dataset
     from world_model.cli import main
     from world_model.diffusion.evaluate import predict
-    from world_model.diffusion.generate import load_run
+    from world_model.diffusion.runs import load_run
 
     rows = train(str(built_dataset), tmp_path / "rgb", replace(CFG, modalities=("rgb",)), max_steps=2,
                  progress=False)

@@ -144,7 +144,7 @@ def _write_case(config_path: Path, name: str) -> None:
 
 @pytest.mark.parametrize("name", sorted(CONFIG_CASES))
 def test_hostile_run_config_is_a_named_error_before_anything_is_built(trained_run, tmp_path, name):
-    from world_model.diffusion.generate import load_run
+    from world_model.diffusion.runs import load_run
 
     run = copy_run(trained_run, tmp_path / "run")
     config = latest_checkpoint(run) / "config.json"
@@ -170,7 +170,7 @@ def test_hostile_run_config_stops_generate_in_bounded_memory(trained_run, tmp_pa
                                              ("step-000009", "not a complete checkpoint"),
                                              ("x" * 100000, "expected a checkpoint folder")])
 def test_latest_pointer_naming_anything_but_a_step_folder_is_refused(trained_run, tmp_path, pointer, needle):
-    from world_model.diffusion.generate import load_run
+    from world_model.diffusion.runs import load_run
 
     run = copy_run(trained_run, tmp_path / "run")
     (run / "checkpoints" / "latest").write_text(pointer)
@@ -179,7 +179,7 @@ def test_latest_pointer_naming_anything_but_a_step_folder_is_refused(trained_run
 
 
 def test_oversized_config_json_is_refused_from_its_size(trained_run, tmp_path):
-    from world_model.diffusion.generate import load_run
+    from world_model.diffusion.runs import load_run
 
     run = copy_run(trained_run, tmp_path / "run")
     config = latest_checkpoint(run) / "config.json"
@@ -190,7 +190,7 @@ def test_oversized_config_json_is_refused_from_its_size(trained_run, tmp_path):
 
 def test_weights_of_another_model_are_refused_from_the_header(trained_run, tmp_path):
     """A config describing a bigger model than the weights hold: refused from the header."""
-    from world_model.diffusion.generate import load_run
+    from world_model.diffusion.runs import load_run
 
     run = copy_run(trained_run, tmp_path / "run")
     config = latest_checkpoint(run) / "config.json"
@@ -203,7 +203,7 @@ def test_non_finite_weights_are_refused_on_loading(trained_run, tmp_path):
     import torch
     from safetensors.torch import load_file, save_file
 
-    from world_model.diffusion.generate import load_run
+    from world_model.diffusion.runs import load_run
 
     run = copy_run(trained_run, tmp_path / "run")
     path = latest_checkpoint(run) / "ema.safetensors"
@@ -216,7 +216,7 @@ def test_non_finite_weights_are_refused_on_loading(trained_run, tmp_path):
 
 
 def test_the_untouched_run_loads(trained_run):
-    from world_model.diffusion.generate import load_run
+    from world_model.diffusion.runs import load_run
 
     model, schedule, codec, text, cfg, ckpt = load_run(trained_run)
     assert ckpt.name == "step-000002" and cfg["frames"] == 5 and schedule.objective == "residual"

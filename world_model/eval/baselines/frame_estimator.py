@@ -23,10 +23,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from torch import nn
-from torch.nn import functional as F
 
 from dataengine.api import InputError
+
+from .frame_net import FrameNet
 
 
 @dataclass(frozen=True)
@@ -38,29 +38,6 @@ class FrameEstimatorConfig:
     channels: int = 24
     lr: float = 1e-3
     seed: int = 0
-
-
-def _block(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
-    return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, 1), nn.SiLU(), nn.Conv2d(cout, cout, 3, 1, 1), nn.SiLU())
-
-
-class FrameNet(nn.Module):
-    """[N, 3, H, W] RGB in [-1, 1] -> ([N, H, W] affine-invariant depth, [N, 3, H, W] unit normals)."""
-
-    def __init__(self, c: int = 24):
-        super().__init__()
-        self.e1, self.e2, self.e3 = _block(3, c), _block(c, 2 * c, 2), _block(2 * c, 4 * c, 2)
-        self.d2, self.d1 = _block(6 * c, 2 * c), _block(3 * c, c)
-        self.head = nn.Conv2d(c, 4, 1)
-
-    def forward(self, x: torch.Tensor):
-        a = self.e1(x)
-        b = self.e2(a)
-        c = self.e3(b)
-        up = lambda t, ref: F.interpolate(t, size=ref.shape[-2:], mode="bilinear", align_corners=False)  # noqa: E731
-        h = self.d1(torch.cat([up(self.d2(torch.cat([up(c, b), b], 1)), a), a], 1))
-        out = self.head(h)
-        return out[:, 0], F.normalize(out[:, 1:], dim=1, eps=1e-6)
 
 
 def ssi_l1(pred: torch.Tensor, depth: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
@@ -142,27 +119,19 @@ class FrameEstimator:
     """A trained stand-in, loaded from its folder: `estimate(rgb, K)` as the post-hoc path calls it."""
 
     def __init__(self, folder: Path):
-        from dataengine.api import entries_of, latest_checkpoint, load_checkpoint, read_config
+        """FOLDER's newest checkpoint, opened as frame_estimator_config.RUN_KIND
+        (world_model/common/run_folder.py)."""
+        from world_model.common.run_folder import open_run
 
-        from .frame_estimator_config import parse_estimator_config
+        from .frame_estimator_config import RUN_KIND
 
-        ckpt = latest_checkpoint(folder)
-        if ckpt is None:
-            raise InputError(f"{folder}: no frame-estimator checkpoint (train_frame_estimator or "
-                             "benchmarks/table2.py writes one)")
-        config = read_config(ckpt)
-        if "frame_estimator" not in config:
-            raise InputError(f"{ckpt}: not a frame-estimator checkpoint")
-        rc = parse_estimator_config(config, ckpt / "config.json")    # checked before anything is built
-        with torch.device("meta"):          # the tensors the header must hold, without allocating
-            expected = entries_of(FrameNet(rc.frame_estimator.channels).state_dict())
-        tensors, _, _ = load_checkpoint(ckpt, ("model",), {"model": expected})
-        self.cfg = FrameEstimatorConfig(**rc.frame_estimator.model_dump())
+        opened = open_run(folder, RUN_KIND)
+        self.cfg = FrameEstimatorConfig(**opened.typed.frame_estimator.model_dump())
         self.net = FrameNet(self.cfg.channels)
-        self.net.load_state_dict(tensors["model"])
+        self.net.load_state_dict(opened.tensors["model"])
         self.net.eval()
-        self.identity = {"name": "frame_estimator (offline stand-in)", "checkpoint": str(ckpt),
-                         "parameters": rc.parameters}
+        self.identity = {"name": "frame_estimator (offline stand-in)", "checkpoint": str(opened.checkpoint),
+                         "parameters": opened.typed.parameters}
 
     @torch.no_grad()
     def estimate(self, rgb: np.ndarray, K: np.ndarray) -> dict:

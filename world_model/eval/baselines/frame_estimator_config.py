@@ -1,5 +1,6 @@
 """A frame-estimator run's checkpoint config.json (frame_estimator.py's `train_frame_estimator`),
-typed and bounded before `FrameEstimator` builds anything (dataengine/models/typed_config.py)."""
+typed and bounded before `FrameEstimator` builds anything (dataengine/models/typed_config.py).
+`RUN_KIND`: how world_model/common/run_folder.py opens such a run."""
 
 from __future__ import annotations
 
@@ -7,7 +8,8 @@ from pathlib import Path
 
 from pydantic import Field
 
-from dataengine.api import Finite, Strict, validate
+from dataengine.api import Finite, Strict, TensorEntry, entries_of, validate
+from world_model.common.run_folder import RunKind, register
 
 
 class EstimatorSection(Strict):
@@ -29,3 +31,16 @@ class FrameEstimatorRunConfig(Strict):
 def parse_estimator_config(config, where: Path | str) -> FrameEstimatorRunConfig:
     return validate(FrameEstimatorRunConfig, config, str(where))
 
+
+def run_tensors(rc: FrameEstimatorRunConfig, where: Path | str) -> dict[str, TensorEntry]:
+    """The tensors the described FrameNet holds, from a build on the meta device (no memory)."""
+    import torch
+
+    from .frame_net import FrameNet
+
+    with torch.device("meta"):
+        return entries_of(FrameNet(rc.frame_estimator.channels).state_dict())
+
+
+RUN_KIND = register(RunKind("frame-estimator", "frame_estimator", parse_estimator_config, run_tensors,
+                            "train_frame_estimator or benchmarks/table2.py writes one"))

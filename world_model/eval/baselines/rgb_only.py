@@ -16,7 +16,7 @@ from dataengine.api import InputError
 
 class RGBOnlyBaseline:
     def __init__(self, run: Path, estimators):
-        from world_model.diffusion.generate import load_run, run_modalities
+        from world_model.diffusion.runs import load_run, run_modalities
 
         self.model, self.schedule, self.codec, self.text, cfg, self.checkpoint = load_run(run)
         self.modalities = run_modalities(cfg)
