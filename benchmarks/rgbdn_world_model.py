@@ -49,7 +49,7 @@ import torch
 from dataengine.errors import DataEngineError, InputError
 from world_model.diffusion import batches as B
 from world_model.diffusion import evaluate as E
-from world_model.diffusion.runs import load_run
+from world_model.diffusion.runs import load_pipeline
 from world_model.diffusion.model import RGBDNTransformer, get_preset
 from world_model.diffusion.sample import Guidance
 from world_model.diffusion.train import TRAIN_PRESETS, TrainConfig, Trainer, train
@@ -164,7 +164,8 @@ def _sync(dev: torch.device) -> None:
 def evaluate(run: Path, data: str, split: str, clips: int, steps: int, guidance: Guidance) -> dict:
     from dataengine import open_dataset
 
-    model, schedule, codec, text, cfg, _ = load_run(run)
+    pipe = load_pipeline(run)
+    cfg = pipe.config
     ds = open_dataset(data, split=split, modalities=["rgb", "depth", "normal"], num_frames=cfg["frames"],
                       resize=(cfg["height"], cfg["width"]))
     rows, t_sample = [], []
@@ -173,7 +174,7 @@ def evaluate(run: Path, data: str, split: str, clips: int, steps: int, guidance:
             break
         mask = E.moving_mask(item)
         t0 = time.perf_counter()
-        pred = E.predict(model, schedule, codec, text, item, seed=i, steps=steps, guidance=guidance)
+        pred = pipe.predict_clip(item, seed=i, steps=steps, guidance=guidance)
         t_sample.append(time.perf_counter() - t0)
         rows.append({"key": item["key"], "model": E.score(pred, item, mask),
                      "copy_first_frame": E.score(E.copy_first_frame(item), item, mask)})
@@ -347,11 +348,13 @@ def _panel(img, xs, series, title, ticks, pad) -> None:
     cv2.rectangle(img, (pad, pad), (W - pad, H - pad), (0, 0, 0), 1)
     cv2.putText(img, title, (pad - 30, pad - 20), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     for y in (lo, hi):
-        cv2.putText(img, f"{y:.3g}", (2, to_px(x0, y)[1] + 4), font, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(img, f"{y:.4g}", (2, to_px(x0, y)[1] + 4), font, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
     for x, t in zip(xs, ticks):
         cv2.putText(img, str(t), (to_px(x, lo)[0] - 10, H - pad + 18), font, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.putText(img, "training episodes", (W // 2 - 55, H - 12), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-    for who, colour in (("copy_first_frame", (150, 150, 150)), ("model", (200, 80, 0))):
+    for k, (who, colour) in enumerate((("copy_first_frame", (150, 150, 150)), ("model", (200, 80, 0)))):
+        cv2.putText(img, who.replace("_", " "), (W - pad - 120, pad + 15 + 14 * k), font, 0.35, colour, 1,
+                    cv2.LINE_AA)
         pts = [to_px(x, y) for x, y in zip(xs, series[who]) if np.isfinite(y)]
         for a, b in zip(pts, pts[1:]):
             cv2.line(img, a, b, colour, 2, cv2.LINE_AA)

@@ -54,11 +54,21 @@ def test_a_share_holds_the_first_episodes(data, tmp_path):
         bench.share_folder(data, 99, tmp_path / "big")
 
 
-def test_scaling_json_and_plot(data, tmp_path):
+@pytest.fixture
+def keep_threads():
+    """--threads sets torch's thread count for the process: give the other tests theirs back."""
+    import torch
+
+    n = torch.get_num_threads()
+    yield
+    torch.set_num_threads(n)
+
+
+def test_scaling_json_and_plot(data, tmp_path, keep_threads):
     out = tmp_path / "scaling.json"
     args = ["--scaling", "--data", str(data), "--shares", "1", "2", "4", "--max-steps", "2", "--clips", "1",
             "--sample-steps", "2", "--guidance", "1", "1", "--train-config", TINY, "--feed", "--workers", "0",
-            "--feed-steps", "2", "--json", str(out)]
+            "--feed-steps", "2", "--threads", "1", "--json", str(out)]
     assert _bench().main(args) == 0
     result = json.loads(out.read_text())
     assert set(result["quality"]["heldout"]) == {"model", "copy_first_frame"}
@@ -68,6 +78,7 @@ def test_scaling_json_and_plot(data, tmp_path):
     assert all(r["training"]["steps"] == 2 and METRICS <= set(r["quality"]["heldout"]["copy_first_frame"])
                for r in rows)
     assert result["scaling"]["budget"] == {"minutes": 10.0, "max_steps": 2}
+    assert result["scaling"]["torch_threads"] == 1
     feed = result["feed"][0]
     assert feed["workers"] == 0 and feed["end_to_end_samples_per_s"] > 0 and feed["model_only_samples_per_s"] > 0
     assert feed["ratio"] <= 1 and min(feed["step_s"], feed["loader_wait_s"], feed["text_s"]) > 0
