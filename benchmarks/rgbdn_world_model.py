@@ -20,7 +20,7 @@ val splits. Training uses the train split only; "held-out" is the val split.
 --scaling trains the preset with the same budget (--minutes, --max-steps) on the first N training
 episodes of the data for each N in --shares (default 1x, 8x and 50x the quickstart's 12 episodes;
 the data defaults to recipes/world_model.yaml's, built if missing, whose val split is unseen
-scenes), scores each on the same held-out clips against copy-the-first-frame, prints a table and
+scenes), scores each on the same held-out clips (--clips, 32 by default here) against copy-the-first-frame, prints a table and
 writes a plot (--plot, default beside --json). --perturb scores the (largest) model on held-out
 scenes with one PyBullet randomisation factor beyond its training range (perturb.py; all five
 factors when none is named), --perturb-episodes new scenes each. --feed measures training
@@ -502,7 +502,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--recipe", type=Path, help="the data's recipe (default: recipes/quickstart.yaml; "
                     "recipes/world_model.yaml with --scaling)")
     ap.add_argument("--minutes", type=float, default=10.0, help="training wall-clock budget (per share)")
-    ap.add_argument("--clips", type=int, default=8, help="clips evaluated per split")
+    ap.add_argument("--clips", type=int, help="clips evaluated per split (default 8; 32 with --scaling)")
     ap.add_argument("--max-steps", type=int, default=10**9, help="training step budget (per share)")
     ap.add_argument("--guidance", type=float, nargs=2, default=[7.5, 1.5], metavar=("TEXT", "IMAGE"))
     ap.add_argument("--sample-steps", type=int, default=25)
@@ -535,6 +535,7 @@ def parse_args(argv=None) -> argparse.Namespace:
             ap.error("--threads must be at least 1")
         torch.set_num_threads(args.threads)
     default = "world_model" if args.scaling else "quickstart"
+    args.clips = args.clips if args.clips is not None else (32 if args.scaling else 8)
     args.data = args.data or ROOT / "data" / default
     args.recipe = args.recipe or ROOT / "recipes" / f"{default}.yaml"
     if args.perturb is not None:
