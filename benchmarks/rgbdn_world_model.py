@@ -20,13 +20,14 @@ val splits. Training uses the train split only; "held-out" is the val split.
 --scaling trains the preset with the same budget (--minutes, --max-steps) on the first N training
 episodes of the data for each N in --shares (default 1x, 8x and 50x the quickstart's 12 episodes;
 the data defaults to recipes/world_model.yaml's, built if missing, whose val split is unseen
-scenes), scores each on the same held-out clips (--clips, 32 by default here) against copy-the-first-frame, prints a table and
-writes a plot (--plot, default beside --json). --perturb scores the (largest) model on held-out
-scenes with one PyBullet randomisation factor beyond its training range (perturb.py; all five
-factors when none is named), --perturb-episodes new scenes each. --feed measures training
-throughput end to end (loader with --workers DataLoader workers + batch preparation + step) against
-the step alone on the same batches. --train-config takes TrainConfig overrides as JSON (smaller
-models for tests, other sizes).
+scenes), scores each on the same held-out clips (--clips, 32 by default here) against
+copy-the-first-frame, prints a table and writes a plot (--plot, default beside --json). --perturb
+scores the (largest) model on held-out scenes with one PyBullet randomisation factor beyond its
+training range (perturb.py; all five factors when none is named), --perturb-episodes new scenes
+each. --feed measures training throughput end to end (loader with --workers DataLoader workers +
+batch preparation + step) against the step alone on the same batches. --profile profiles a step of
+each of --presets. --train-config takes TrainConfig overrides as JSON (smaller models for tests,
+other sizes); --threads sets torch's intra-op threads.
 """
 
 from __future__ import annotations
