@@ -121,3 +121,9 @@ def test_perturbed_held_out_quality(data, tmp_path):
     assert all(q["clips"] == 1 and METRICS <= set(q["model"]) for q in per.values())
     built = json.loads((tmp_path / "pert" / "lighting" / "manifest.json").read_text())
     assert built["sources"]["panda"]["params"]["perturb"] == "lighting"
+
+
+def test_threads_below_one_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as exc:
+        _bench().main(["--threads", "0"])
+    assert exc.value.code == 2 and "--threads must be at least 1" in capsys.readouterr().err
