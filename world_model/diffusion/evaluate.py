@@ -1,5 +1,5 @@
-"""Predicting dataset clips from their first frame, and scoring predictions against the clip on the
-pixels that move (where copying the first frame, the strongest simple baseline, is wrong).
+"""Scoring predictions of dataset clips (pipeline.TesserActPipeline.predict_clip) against the clip on
+the pixels that move (where copying the first frame, the strongest simple baseline, is wrong).
 
 Both a model and the copy-first-frame baseline go through the same conversions: predicted depth is
 relative (0 = near) and is aligned to the clip's metric depth by one least-squares scale and shift
@@ -15,37 +15,11 @@ import torch
 
 from world_model.common import metrics as R
 
-from world_model.text_input import check_text
-
 from . import batches
 from . import modalities as M
-from .clip_checks import check_finite
-from .output_checks import check_sampled
-from .sample import Guidance, sample
-from world_model.common.text import prompt
 
 MOVING_RGB = 10.0
 MOVING_DEPTH_M = 0.01
-
-
-def predict(model, schedule, codec, text_encoder, item: dict, seed: int = 0, steps: int | None = None,
-            guidance: Guidance = Guidance(), modalities=batches.MODALITIES, where: str = "") -> dict[str, np.ndarray]:
-    """The model's RGB, relative depth and normals [T, H, W(, C)] for a loader item's clip.
-    `modalities`: what the run learnt (its train config's); an RGB-only run's depth and normals
-    are not returned and its conditioning holds RGB only. The clip and the sampled video are
-    checked (clip_checks.py, output_checks.py); `where` (the run) starts the error messages."""
-    check_finite(item)
-    key = item.get("key")
-    words = [check_text(str(item[f]), f"clip {key!r}: {f}") for f in ("instruction", "embodiment")]
-    b = batches.make_batch(batches.collate([item], modalities), codec)
-    text = text_encoder([prompt(*words)])
-    uncond = schedule.unconditional_text(text_encoder, 1)
-    z = sample(model, schedule, b.cond[:, :1], codec.latent_frames(item["rgb"].shape[0]), text, seed=seed,
-               steps=steps, guidance=guidance, uncond_text=uncond)
-    video = batches.decode(codec, z)
-    check_sampled(video[:, :, :3], item["rgb"][:1], f"{where + ': ' if where else ''}clip {key!r}, seed {seed}")
-    arrays = _arrays(video)
-    return {m: arrays[m] for m in batches.check_modalities(modalities)}
 
 
 def copy_first_frame(item: dict) -> dict[str, np.ndarray]:
@@ -53,10 +27,11 @@ def copy_first_frame(item: dict) -> dict[str, np.ndarray]:
     conventions (so it meets the same conversions as a prediction)."""
     b = batches.collate([item])
     imgs = batches.images(b)[:, :1].expand(-1, item["rgb"].shape[0], -1, -1, -1)
-    return _arrays(imgs)
+    return video_arrays(imgs)
 
 
-def _arrays(video: torch.Tensor) -> dict[str, np.ndarray]:
+def video_arrays(video: torch.Tensor) -> dict[str, np.ndarray]:
+    """[B, T, 9, H, W] model images -> the first video's RGB, relative depth (float64) and normals."""
     v = video[:1]
     return {"rgb": M.image_to_rgb(v[:, :, :3])[0].permute(0, 2, 3, 1).numpy(),
             "depth": M.image_to_relative_depth(v[:, :, 3:6])[0, :, 0].numpy().astype(np.float64),

@@ -176,6 +176,28 @@ class TesserActPipeline:
                    uncond_text=None if uncond is None else uncond.to(dev, dtype), generator=generator)
         return batches.decode(self.codec, z.float().cpu())[0]
 
+    def predict_clip(self, item: dict, seed: int = 0, steps: int | None = None, guidance: Guidance = Guidance(),
+                     where: str = "") -> dict[str, np.ndarray]:
+        """The run's RGB, relative depth and normals [T, H, W(, C)] for a loader item's clip, from its
+        first frame, instruction and robot (what `world-model sample`, `evaluate` and Table 2's
+        baselines predict); only the modalities the run learnt (an RGB-only run: RGB, with RGB-only
+        conditioning). The clip and the sampled video are checked (clip_checks.py,
+        output_checks.py); `where` (the run) starts the error messages."""
+        from world_model.common.text import prompt
+        from world_model.text_input import check_text
+
+        from .clip_checks import check_finite
+        from .evaluate import video_arrays
+        from .output_checks import check_sampled
+
+        check_finite(item)
+        key = item.get("key")
+        words = [check_text(str(item[f]), f"clip {key!r}: {f}") for f in ("instruction", "embodiment")]
+        video = self.predict_item(item, prompt(*words), item["rgb"].shape[0], seed, steps, guidance)[None]
+        check_sampled(video[:, :, :3], item["rgb"][:1], f"{where + ': ' if where else ''}clip {key!r}, seed {seed}")
+        arrays = video_arrays(video)
+        return {m: arrays[m] for m in batches.check_modalities(self.modalities)}
+
     def __call__(self, image: np.ndarray, prompt: str, depth: np.ndarray | None = None,
                  normal: np.ndarray | None = None, num_frames: int | None = None,
                  guidance: Guidance = Guidance(), generator: torch.Generator | None = None,

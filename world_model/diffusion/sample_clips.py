@@ -19,8 +19,7 @@ from dataengine.api import InputError
 from world_model.arg_bounds import MAX_SEED, distinct
 from world_model.outputs_guard import check_new_folder
 
-from .evaluate import predict
-from .runs import load_run, run_modalities
+from .runs import load_pipeline
 from .sample import Guidance
 
 
@@ -34,7 +33,8 @@ def sample_clips(run: Path, data: str, out: Path, keys=None, samples: int | None
     seeds = distinct(list(seeds), "--seeds")
     if not seeds or not all(isinstance(s, int) and 0 <= s <= MAX_SEED for s in seeds):
         raise InputError(f"--seeds: expected integers from 0 to {MAX_SEED}")
-    model, schedule, codec, text, cfg, ckpt = load_run(run)
+    pipe = load_pipeline(run)
+    cfg, ckpt = pipe.config, pipe.checkpoint
     ds = open_dataset(data, split=split, modalities=["rgb", "depth", "normal"], num_frames=cfg["frames"],
                       resize=(cfg["height"], cfg["width"]))
     episodes, wanted = [], set(keys or ())
@@ -42,8 +42,7 @@ def sample_clips(run: Path, data: str, out: Path, keys=None, samples: int | None
         if wanted and item["key"] not in wanted:
             continue
         for seed in seeds:
-            pred = predict(model, schedule, codec, text, item, seed=seed, steps=steps, guidance=guidance,
-                           modalities=run_modalities(cfg), where=f"{run} ({ckpt.name})")
+            pred = pipe.predict_clip(item, seed=seed, steps=steps, guidance=guidance, where=f"{run} ({ckpt.name})")
             episodes.append(_episode(item, pred, seed))
         if samples is not None and len(episodes) >= samples * len(seeds):
             break

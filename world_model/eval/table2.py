@@ -277,22 +277,22 @@ def evaluate_table2(run: Path, data: str, split: str | None = "val", samples_per
     from dataengine import open_dataset
     from dataengine.api import InputError
     from world_model.diffusion.clip_checks import check_clip
-    from world_model.diffusion.evaluate import predict
-    from world_model.diffusion.runs import load_run, run_modalities
+    from world_model.diffusion.runs import load_pipeline
 
     from .fvd import FVDSet
 
     extra, fvd = extra or Baselines(), FVDSet(i3d)
-    model, schedule, codec, text, cfg, ckpt = load_run(run)
-    if run_modalities(cfg) != ("rgb", "depth", "normal"):
-        raise InputError(f"{run}: learnt {', '.join(run_modalities(cfg))} only; Table 2 scores an RGB-DN run "
+    pipe = load_pipeline(run)
+    cfg, ckpt = pipe.config, pipe.checkpoint
+    if pipe.modalities != ("rgb", "depth", "normal"):
+        raise InputError(f"{run}: learnt {', '.join(pipe.modalities)} only; Table 2 scores an RGB-DN run "
                          "(an RGB-only twin goes to --rgb-only)")
     if extra.rgb_only is not None:
         extra.rgb_only.check_size((cfg["frames"], cfg["height"], cfg["width"]))
     ds = open_dataset(data, split=split, modalities=["rgb", "depth", "normal"], num_frames=cfg["frames"],
                       resize=(cfg["height"], cfg["width"]), with_meta=True)
-    predict_model = lambda item, seed: predict(model, schedule, codec, text, item, seed=seed, steps=steps,  # noqa: E731
-                                               where=f"{run} ({ckpt.name})")
+    predict_model = lambda item, seed: pipe.predict_clip(item, seed=seed, steps=steps,  # noqa: E731
+                                                         where=f"{run} ({ckpt.name})")
     rows, kept, t0 = [], [], time.perf_counter()
     for i, item in enumerate(tqdm(ds, total=clips, unit="clip", desc="table 2", disable=not progress)):
         if clips is not None and i >= clips:

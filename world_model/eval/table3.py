@@ -163,15 +163,17 @@ class Methods:
     """Each method's depth and normals for a source clip (see the module docstring)."""
 
     def __init__(self, run, steps: int | None, estimators=None):
-        from world_model.diffusion.runs import load_run
+        from world_model.diffusion.runs import load_pipeline
 
-        self.model, self.schedule, self.codec, self.text, self.cfg, self.ckpt = load_run(run)
+        self.pipe = load_pipeline(run)
+        self.cfg, self.ckpt = self.pipe.config, self.pipe.checkpoint
         self.steps, self.estimators = steps, estimators
 
     def model_geometry(self, item: dict, seed: int) -> dict:
         from .video_to_4d import predict_geometry
 
-        g = predict_geometry(self.model, self.schedule, self.codec, self.text, item, seed=seed, steps=self.steps)
+        p = self.pipe
+        g = predict_geometry(p.model, p.schedule, p.codec, p.text_encoder, item, seed=seed, steps=self.steps)
         return {**g, "depth_kind": "relative"}
 
     def estimator_geometry(self, src: dict) -> dict:

@@ -216,16 +216,15 @@ def test_an_rgb_only_run_learns_and_predicts_rgb_alone(built_dataset, tmp_path, 
 
     from dataengine import open_dataset
     from world_model.cli import main
-    from world_model.diffusion.evaluate import predict
-    from world_model.diffusion.runs import load_run
+    from world_model.diffusion.runs import load_pipeline
 
     rows = train(str(built_dataset), tmp_path / "rgb", replace(CFG, modalities=("rgb",)), max_steps=2,
                  progress=False)
     assert all(r["rgb"] > 0 and r["depth"] == 0 and r["normal"] == 0 for r in rows)
-    model, schedule, codec, text, cfg, _ = load_run(tmp_path / "rgb")
-    assert cfg["modalities"] == ["rgb"]
+    pipe = load_pipeline(tmp_path / "rgb")
+    assert pipe.config["modalities"] == ["rgb"] and pipe.modalities == ("rgb",)
     item = next(iter(open_dataset(str(built_dataset), num_frames=5, resize=(16, 16))))
-    pred = predict(model, schedule, codec, text, item, steps=2, modalities=cfg["modalities"])
+    pred = pipe.predict_clip(item, steps=2)
     assert set(pred) == {"rgb"} and pred["rgb"].shape == (5, 16, 16, 3)
     assert main(["sample", str(tmp_path / "rgb"), str(built_dataset), "--samples", "1", "--steps", "2",
                  "--no-guidance", "--out", str(tmp_path / "s")]) == 0

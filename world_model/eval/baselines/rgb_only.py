@@ -3,7 +3,7 @@ guidance), with depth and normals from post-hoc estimators (posthoc.py) on its p
 
 The twin is trained with `world-model train ... --modalities rgb`; at sampling time its first-frame
 depth and normal conditioning is zero (the loader item's depth and normals are withheld), as in its
-training (world_model.diffusion.evaluate.predict with the run's modalities), so it sees only the
+training (TesserActPipeline.predict_clip conditions on the run's modalities), so it sees only the
 first RGB frame and the prompt.
 """
 
@@ -16,10 +16,10 @@ from dataengine.api import InputError
 
 class RGBOnlyBaseline:
     def __init__(self, run: Path, estimators):
-        from world_model.diffusion.runs import load_run, run_modalities
+        from world_model.diffusion.runs import load_pipeline
 
-        self.model, self.schedule, self.codec, self.text, cfg, self.checkpoint = load_run(run)
-        self.modalities = run_modalities(cfg)
+        self.pipe = load_pipeline(run)
+        cfg, self.checkpoint, self.modalities = self.pipe.config, self.pipe.checkpoint, self.pipe.modalities
         if self.modalities != ("rgb",):
             raise InputError(f"{run}: the RGB-only baseline needs a run trained on RGB alone (world-model train "
                              f"... --modalities rgb); this one learnt {', '.join(self.modalities)}")
@@ -38,9 +38,6 @@ class RGBOnlyBaseline:
 
     def predict(self, item: dict, seed: int, steps: int | None) -> dict:
         """{"rgb", "depth", "depth_kind", "normal"} for a loader item's clip."""
-        from world_model.diffusion.evaluate import predict
-
-        pred = predict(self.model, self.schedule, self.codec, self.text, item, seed=seed, steps=steps,
-                       modalities=self.modalities)
+        pred = self.pipe.predict_clip(item, seed=seed, steps=steps)
         est = self.estimators.estimate(pred["rgb"], item["K"].numpy())
         return {"rgb": pred["rgb"], **est}
