@@ -49,7 +49,7 @@ import torch
 
 from dataengine.errors import DataEngineError, InputError
 from world_model.diffusion import batches as B
-from world_model.diffusion import evaluate as E
+from world_model.diffusion import moving_pixels as E
 from world_model.diffusion.runs import load_pipeline
 from world_model.diffusion.model import RGBDNTransformer, get_preset
 from world_model.diffusion.sample import Guidance

@@ -15,7 +15,7 @@ import torch
 
 from dataengine.api import InputError
 
-from . import modalities as M
+from . import modality_images as M
 from world_model.common.text import prompt
 
 MODALITIES = ("rgb", "depth", "normal")

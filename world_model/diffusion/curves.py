@@ -30,7 +30,7 @@ class Curves:
     def log_sample(self, trainer, batch: dict, steps: int = 10) -> None:
         """The current model's prediction for the batch's first clip (RGB | depth | normals over the
         truth), as images on the "frame" timeline under samples/step_N."""
-        from . import modalities as M
+        from . import modality_images as M
         from .sample import Guidance, sample
 
         one = {k: (v[:1] if hasattr(v, "shape") or isinstance(v, list) else v) for k, v in batch.items()}

@@ -37,7 +37,7 @@ from world_model.outputs_guard import check_new_folder
 from world_model.text_input import check_text
 
 from . import batches
-from . import modalities as M
+from . import modality_images as M
 from .first_frame import DEFAULT_DEPTH_SCALE, frame_item, read_first_frame
 from .output_checks import check_sampled
 from .runs import load_pipeline, run_modalities

@@ -33,7 +33,7 @@ import torch
 from dataengine.api import InputError
 
 from . import batches
-from . import modalities as M
+from . import modality_images as M
 from .sample import Guidance, sample
 
 RELEASE_SIZE = (49, 480, 640)            # frames, height, width of inference/inference_rgbdn_sft.py
@@ -187,7 +187,7 @@ class TesserActPipeline:
         from world_model.text_input import check_text
 
         from .clip_checks import check_finite
-        from .evaluate import video_arrays
+        from .moving_pixels import video_arrays
         from .output_checks import check_sampled
 
         check_finite(item)

@@ -237,7 +237,7 @@ def _clip_rows(item, truth, samples_per_clip, steps, predict_model, extra: Basel
                fvd) -> list[dict]:
     """Every method's rows for one clip: K seeds for the sampled methods, one for the others; their
     RGB videos (and the true clip's) go to the FVD set."""
-    from world_model.diffusion.evaluate import copy_first_frame
+    from world_model.diffusion.moving_pixels import copy_first_frame
 
     rows = []
     fvd.add("truth", truth["rgb"])

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 
 from world_model.diffusion import batches
-from world_model.diffusion import modalities as M
+from world_model.diffusion import modality_images as M
 from world_model.diffusion.sample import Guidance, Known, sample
 from world_model.diffusion.output_checks import check_sampled
 from world_model.common.text import prompt

@@ -74,7 +74,7 @@ class WorldModelPlanner:
     @torch.no_grad()
     def _sample(self, now: State, instruction: str, seed: int) -> list[State]:
         from world_model.diffusion import batches
-        from world_model.diffusion import modalities as M
+        from world_model.diffusion import modality_images as M
         from world_model.diffusion.first_frame import frame_item
         from world_model.diffusion.sample import Guidance, sample
         from world_model.common.text import prompt

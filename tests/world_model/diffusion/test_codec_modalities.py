@@ -7,7 +7,7 @@ import torch
 
 from dataengine.errors import InputError
 from world_model.diffusion.codec import PixelUnshuffle
-from world_model.diffusion.modalities import (
+from world_model.diffusion.modality_images import (
     depth_to_image,
     image_to_normals,
     image_to_relative_depth,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from world_model.diffusion.evaluate import copy_first_frame, moving_mask, score
+from world_model.diffusion.moving_pixels import copy_first_frame, moving_mask, score
 
 
 def _item(T=3, H=4, W=4):

@@ -16,7 +16,7 @@ import torch
 from world_model.common import metrics as R
 
 from . import batches
-from . import modalities as M
+from . import modality_images as M
 
 MOVING_RGB = 10.0
 MOVING_DEPTH_M = 0.01
