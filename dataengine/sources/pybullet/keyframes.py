@@ -27,7 +27,7 @@ def waypoint_snapshots(snapshot_steps, waypoint_ends) -> list[int]:
     return sorted({0, len(steps) - 1, *(int(i) for i in idx)})
 
 
-def select_frames(n: int, keys: list[int], max_frames: int) -> list[int]:
+def snapshots_to_keep(n: int, keys: list[int], max_frames: int) -> list[int]:
     """At most `max_frames` of n snapshot indices, evenly spread, always keeping the keyframes `keys`.
 
     When the keyframes alone exceed max_frames, an evenly spaced subset of them (first and last

@@ -15,7 +15,7 @@ from . import cameras as cams
 from . import sim
 from .controller import Runner
 from .distractors import add_distractors
-from .keyframes import keyframe_positions, select_frames, waypoint_snapshots
+from .keyframes import keyframe_positions, snapshots_to_keep, waypoint_snapshots
 from .perturb import heldout_textures, perturbed_randomization
 from .randomization import Randomization, sample_appearance
 from .render import CameraRender
@@ -170,7 +170,7 @@ class PyBulletSource:
         the waypoint the segment in force ends at (keyframes.py explains why)."""
         snaps, run = world.run.snapshots, world.run
         keys = waypoint_snapshots([f.step for f in snaps], run.waypoint_ends)
-        pick = select_frames(len(snaps), keys, self.params.max_frames)
+        pick = snapshots_to_keep(len(snaps), keys, self.params.max_frames)
         frames = [snaps[i] for i in pick]
         action = np.stack([f.waypoint for f in frames])
         return frames, keyframe_positions(pick, keys), action

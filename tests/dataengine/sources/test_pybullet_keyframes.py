@@ -5,7 +5,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from dataengine.sources.pybullet import PyBulletSource
-from dataengine.sources.pybullet.keyframes import keyframe_positions, select_frames, waypoint_snapshots
+from dataengine.sources.pybullet.keyframes import keyframe_positions, snapshots_to_keep, waypoint_snapshots
 
 
 def test_waypoint_snapshots_are_the_first_at_or_after_each_end():
@@ -16,11 +16,11 @@ def test_waypoint_snapshots_are_the_first_at_or_after_each_end():
 
 def test_selected_frames_keep_every_keyframe_and_spread_the_rest():
     keys = [0, 3, 4, 5, 40, 99]
-    pick = select_frames(100, keys, 12)
+    pick = snapshots_to_keep(100, keys, 12)
     assert len(pick) == 12 and set(keys) <= set(pick) and pick == sorted(pick)
     assert max(np.diff(pick)) <= 20                          # the gaps are filled evenly
-    assert select_frames(8, keys[:2], 12) == list(range(8))  # short episodes keep everything
-    few = select_frames(100, keys, 4)                        # more keyframes than frames: a subset of them
+    assert snapshots_to_keep(8, keys[:2], 12) == list(range(8))  # short episodes keep everything
+    few = snapshots_to_keep(100, keys, 4)                        # more keyframes than frames: a subset of them
     assert len(few) == 4 and set(few) <= set(keys) and few[0] == 0 and few[-1] == 99
     assert keyframe_positions(pick, keys) == [pick.index(k) for k in keys]
 
