@@ -29,6 +29,7 @@ SURFACE: dict[str, dict[str, tuple[str, ...]]] = {
         "dataengine.sources.pybullet": ("PyBulletSource",),
         "dataengine.sources.pybullet.tasks": ("TASKS",),
         "dataengine.sources.pybullet.cameras": ("CAMERA_NAMES",),
+        "dataengine.sources.pybullet.perturb": ("PERTURB_FACTORS",),
         "dataengine.envs": ("ENV_IDS",),
     },
     "estimators": {

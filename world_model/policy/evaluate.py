@@ -45,6 +45,7 @@ class EvalConfig:
     rrd: Path | None = None
     progress: bool = True
     replan: bool = False          # planned rows: a new plan from every observation (beyond the paper)
+    perturb: str | None = None    # one randomisation factor beyond its training range, in every scene
 
 
 @dataclass
@@ -115,7 +116,7 @@ def evaluate(policies: list, cfg: EvalConfig, planners: list | None = None) -> R
     total, done, start = len(cfg.tasks) * cfg.episodes, 0, time.perf_counter()
     for task in cfg.tasks:
         env = gym.make(f"dataengine/{task}-v0", cameras=tuple(view["cameras"]), height=view["height"],
-                       width=view["width"], control="keyframe", max_steps=1000)
+                       width=view["width"], control="keyframe", max_steps=1000, perturb=cfg.perturb)
         wins: dict[str, list[bool]] = {r.name: [] for r in rows}
         seconds: dict[str, float] = {r.name: 0.0 for r in rows}
         res.seeds[task] = []
@@ -186,7 +187,7 @@ def _oracles(task: str, cfg: EvalConfig, view: dict, used: set[int]):
         seed += 1
         if seed in used:
             continue
-        oracle = record_expert(task, seed, view["cameras"], view["height"], view["width"])
+        oracle = record_expert(task, seed, view["cameras"], view["height"], view["width"], cfg.perturb)
         if oracle.attempt_seed in used:
             continue
         made += 1

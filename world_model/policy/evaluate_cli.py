@@ -46,6 +46,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--wm-whole-frames", action="store_true",
                    help="with --world-model: the predicted frames as they are (resized to the observation), "
                         "not the observation itself where the model predicts no change (predicted_states.py)")
+    p.add_argument("--perturb", default=None, metavar="FACTOR",
+                   help="every scene has this randomisation factor beyond its training range, the expert's "
+                        "(oracle) scene too: camera_jitter, lighting, textures, distractors or object_size "
+                        "(docs/envs.md)")
     p.add_argument("--quiet", action="store_true")
 
 
@@ -108,6 +112,7 @@ def run(args) -> int:
         raise InputError(f"--episodes must be from 1 to {MAX_EPISODES}, got {args.episodes}")
     if not 0 <= args.seed <= MAX_SEED:
         raise InputError(f"--seed must be from 0 to {MAX_SEED}, got {args.seed}")
+    check_perturb(args.perturb)
     _check_outputs(args)
     import torch
 
@@ -120,12 +125,14 @@ def run(args) -> int:
     tasks = _tasks(args, policies)
     planners = _planners(args)
     res = evaluate(policies, EvalConfig(tasks, args.episodes, args.seed, args.videos, args.rrd,
-                                        progress=not args.quiet, replan=args.replan), planners)
+                                        progress=not args.quiet, replan=args.replan,
+                                        perturb=args.perturb), planners)
     print(format_table(res.rows, tasks))
     print(f"({args.episodes} episodes per task; rows marked oracle: {ORACLE_NOTE}"
           + (f"; {', '.join(res.world_models)}: {PLANNED_NOTE}" if res.world_models else "") + ")")
     if args.json is not None:
         doc = {"policies": res.rows, "future_keyframes": ORACLE_NOTE, "episodes": args.episodes,
+               "perturb": args.perturb,
                "runs": {**{str(r): p.name for r, p in zip(args.runs, policies)},
                         **{",".join(map(str, g)): p.name for g, p in zip(args.ensemble, policies[len(args.runs):])}},
                "eval_seeds": res.seeds}
@@ -135,3 +142,11 @@ def run(args) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(args.json, json.dumps(doc, indent=1).encode())
     return 0
+
+
+def check_perturb(factor: str | None) -> None:
+    """Before any run loads: the factor is one the PyBullet source knows."""
+    from dataengine.api import PERTURB_FACTORS
+
+    if factor is not None and factor not in PERTURB_FACTORS:
+        raise InputError(f"--perturb: unknown factor {factor!r}; expected one of {', '.join(PERTURB_FACTORS)}")

@@ -29,13 +29,17 @@ class OracleEpisode:
     actions: np.ndarray            # [len(states) - 1, 7] the expert's action at each keyframe but the last
 
 
-def record_expert(task: str, seed: int, cameras: list[str], height: int, width: int) -> OracleEpisode:
+def record_expert(task: str, seed: int, cameras: list[str], height: int, width: int,
+                  perturb: str | None = None) -> OracleEpisode:
     """Run the expert for `seed` and keep its first frame and keyframes as states (every frame is
-    recorded, max_frames=1000, so the keyframes are the expert's own and not a subsample's)."""
+    recorded, max_frames=1000, so the keyframes are the expert's own and not a subsample's).
+    `perturb`: a randomisation factor beyond its training range (sources/pybullet/perturb.py), the
+    same as the evaluation environment's, so both show one scene."""
     from dataengine.api import PyBulletSource
 
     params = PyBulletSource.Params(tasks=[task], cameras=list(cameras), height=height, width=width,
-                                   max_frames=1000, normals="none", segmentation=False)
+                                   max_frames=1000, normals="none", segmentation=False,
+                                   perturb=perturb)
     src = PyBulletSource(params, name="oracle")
     ep = src.episode(0, seed=seed)
     clips = {c.name: c for c in ep.cameras}

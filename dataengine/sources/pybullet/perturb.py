@@ -50,3 +50,6 @@ def heldout_textures(look: Appearance) -> Appearance:
     shift = lambda t: None if t is None else NUM_TEXTURES + t  # noqa: E731
     return replace(look, table_texture=shift(look.table_texture), floor_texture=shift(look.floor_texture),
                    wall_texture=shift(look.wall_texture))
+
+# the factor names, for the environments' and CLIs' choices (dataengine.api)
+PERTURB_FACTORS: tuple[str, ...] = tuple(FACTORS)
