@@ -84,8 +84,6 @@ def test_readme_layout_matches_the_tree():
 # --- the three kinds of page -------------------------------------------------------------------
 
 README_MAX_LINES = 150  # the README's stated length limit: what it is, commands, status, links
-# Pages other engineers split next (issue 33); until then they may still carry run logs.
-NOT_YET_SPLIT = {"world_model.md", "reliability.md"}
 DATE = re.compile(r"\b20\d\d-[01]\d-[0-3]\d\b")
 RUN_LOG_HEADING = re.compile(r"^#+ .*\b(measured|the run before|current run)\b", re.IGNORECASE | re.MULTILINE)
 WORK_FOLDER = re.compile(r"/tmp/[\w.-]*\d[\w.-]*/")     # a past run's work folder, e.g. /tmp/s16/bench/
@@ -97,7 +95,7 @@ def _run_log_marks(text: str) -> list[str]:
     return [*DATE.findall(text), *RUN_LOG_HEADING.findall(text), *WORK_FOLDER.findall(text)]
 
 
-@pytest.mark.parametrize("doc", [d for d in REFERENCE if d.name not in NOT_YET_SPLIT], ids=lambda p: p.name)
+@pytest.mark.parametrize("doc", REFERENCE, ids=lambda p: p.name)
 def test_reference_pages_carry_no_run_logs(doc):
     marks = _run_log_marks(doc.read_text())
     assert not marks, (f"{doc.relative_to(ROOT)} is a reference page but carries run-log marks {marks}: "
