@@ -34,6 +34,7 @@ def prompt(instruction: str, embodiment: str) -> str:
 
 class _HFText:
     mask_padding = True
+    cached_prompts = 1024           # distinct prompts kept (MiniLM: 48 KB each)
 
     def __init__(self, folder: Path, max_tokens: int, device="cpu"):
         self.folder, self.max_tokens, self.device = folder, max_tokens, device
@@ -44,7 +45,18 @@ class _HFText:
     @torch.no_grad()
     def __call__(self, prompts: list[str]) -> torch.Tensor:
         """[B, max_tokens, dim] float32 token embeddings (zero past each prompt's end where the
-        padding is masked)."""
+        padding is masked). Each distinct prompt is encoded once, alone, and kept (a dataset has
+        few instructions: the encoder cost half of a `tiny` training step), so a prompt's embedding
+        never depends on the batch it came in (resumed runs and samplers see the same numbers)."""
+        cache = self.__dict__.setdefault("_cache", {})
+        for p in dict.fromkeys(prompts):
+            if p not in cache:
+                if len(cache) >= self.cached_prompts:
+                    cache.clear()       # bounded: free-form real-video captions never pile up
+                cache[p] = self._encode([p])[0]
+        return torch.stack([cache[p] for p in prompts])
+
+    def _encode(self, prompts: list[str]) -> torch.Tensor:
         tok = self.tokenizer(list(prompts), padding="max_length", truncation=True,
                              max_length=self.max_tokens, return_tensors="pt").to(self.device)
         if not self.mask_padding:
@@ -77,6 +89,7 @@ class MiniLMText(_HFText):
 
 class T5Text(_HFText):
     mask_padding = False    # as CogVideoX and the release feed T5 (see the module's docstring)
+    cached_prompts = 64     # T5-XXL: 3.7 MB a prompt
 
     def __init__(self, folder: str | Path, max_tokens: int = 226, device="cpu", dtype=torch.float32):
         from transformers import AutoTokenizer, T5EncoderModel
