@@ -290,12 +290,15 @@ def scaling(data: str, cfg: TrainConfig, args, guidance: Guidance, tmp: Path) ->
     rows, run = [], None
     for n in args.shares:
         info = share_folder(Path(data), n, tmp / f"data_{n}")
-        run = tmp / f"run_{n}"
+        run = (args.runs or tmp) / f"run_{n}"
         trained = train_for_budget(str(tmp / f"data_{n}"), run, cfg, args.minutes, args.max_steps)
-        held = evaluate(run, data, "val", args.clips, args.sample_steps, guidance)
+        held = [evaluate(run, data, "val", args.clips, steps, guidance) for steps in args.sample_steps]
         rows.append({"share": f"{info['episodes'] / QUICKSTART_EPISODES:.3g}x", "train_episodes": info["episodes"],
-                     "train_clips": info["clips"], "training": trained, "heldout_clips": held["clips"],
-                     "quality": {"heldout": named(held)}})
+                     "train_clips": info["clips"], "training": trained, "heldout_clips": held[0]["clips"],
+                     "sampling_steps": args.sample_steps[0], "quality": {"heldout": named(held[0])},
+                     "by_sampling_steps": {str(h["sampling_steps"]): {"heldout": named(h),
+                                                                      "sampling_s_per_clip": h["sampling_s_per_clip"]}
+                                           for h in held}})
         print(f"share {rows[-1]['share']}: {info['episodes']} episodes, {trained['steps']} steps in "
               f"{trained['minutes']} min", file=sys.stderr)
     return rows, run
@@ -304,14 +307,16 @@ def scaling(data: str, cfg: TrainConfig, args, guidance: Guidance, tmp: Path) ->
 def print_scaling(rows: list[dict], cfg: TrainConfig) -> None:
     print(f"\n{cfg.preset} preset, {cfg.frames}x{cfg.height}x{cfg.width}, batch {cfg.batch_size}; held-out "
           "(unseen scenes), moving pixels; model / copy-the-first-frame\n")
-    print("| share | train episodes | train clips | steps | minutes | PSNR (dB) | depth AbsRel "
+    print("| share | train episodes | train clips | steps | minutes | sampling steps | PSNR (dB) | depth AbsRel "
           "| normal angle (deg) |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        q, t = r["quality"]["heldout"], r["training"]
-        cell = lambda m, f: f"{q['model'][m]:{f}} / {q['copy_first_frame'][m]:{f}}"  # noqa: E731
-        print(f"| {r['share']} | {r['train_episodes']} | {r['train_clips']} | {t['steps']} | {t['minutes']} | "
-              f"{cell('psnr', '.2f')} | {cell('absrel', '.3f')} | {cell('normal_mean_deg', '.1f')} |")
+        t = r["training"]
+        for steps, by in r["by_sampling_steps"].items():
+            q = by["heldout"]
+            cell = lambda m, f: f"{q['model'][m]:{f}} / {q['copy_first_frame'][m]:{f}}"  # noqa: E731
+            print(f"| {r['share']} | {r['train_episodes']} | {r['train_clips']} | {t['steps']} | {t['minutes']} | "
+                  f"{steps} | {cell('psnr', '.2f')} | {cell('absrel', '.3f')} | {cell('normal_mean_deg', '.1f')} |")
 
 
 def plot_scaling(rows: list[dict], path: Path) -> None:
@@ -395,7 +400,7 @@ def perturbed_quality(run: Path, args, guidance: Guidance) -> dict:
         folder = args.perturb_data / name
         if not (folder / "manifest.json").is_file():
             build(perturbed_recipe(args.recipe, factor, args.perturb_episodes), folder, progress=False)
-        res = evaluate(run, str(folder), "val", args.clips, args.sample_steps, guidance)
+        res = evaluate(run, str(folder), "val", args.clips, args.sample_steps[0], guidance)
         out[name] = {**named(res), "clips": res["clips"]}
     return out
 
@@ -506,7 +511,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--clips", type=int, help="clips evaluated per split (default 8; 32 with --scaling)")
     ap.add_argument("--max-steps", type=int, default=10**9, help="training step budget (per share)")
     ap.add_argument("--guidance", type=float, nargs=2, default=[7.5, 1.5], metavar=("TEXT", "IMAGE"))
-    ap.add_argument("--sample-steps", type=int, default=25)
+    ap.add_argument("--sample-steps", type=int, nargs="+", default=[25],
+                    help="sampling steps (--scaling: each is scored; the first is the table's and the JSON's "
+                    "quality; 1 step is the model's mean prediction, the posterior mean of the clean clip)")
     ap.add_argument("--presets", nargs="*", default=["tiny", "small"],
                     help="presets to time (paper: 5B parameters, a GPU with ~80 GB; not a CPU preset)")
     ap.add_argument("--device", default="cpu", help="where the step timing runs (cuda for the paper preset)")
@@ -518,6 +525,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--scaling", action="store_true", help="train on growing shares of the data (--shares)")
     ap.add_argument("--shares", type=int, nargs="+", default=list(DEFAULT_SHARES),
                     help="training episodes per share (default: 1x, 8x, 50x the quickstart's 12)")
+    ap.add_argument("--runs", type=Path, help="keep each share's run folder here (run_<episodes>; default: "
+                    "a temporary folder, removed)")
     ap.add_argument("--plot", type=Path, help="the scaling plot (default: beside --json, .png)")
     ap.add_argument("--perturb", nargs="*", choices=sorted(FACTORS), metavar="FACTOR",
                     help=f"score held-out scenes per perturbed factor ({', '.join(FACTORS)}; all if none named)")
@@ -564,6 +573,9 @@ def main(argv=None) -> int:
 
 def run_scaling(args) -> dict:
     cfg, guidance = train_config(args.preset, args.train_config), Guidance(*args.guidance)
+    taken = [str(args.runs / f"run_{n}") for n in args.shares if args.runs and (args.runs / f"run_{n}").exists()]
+    if taken:
+        raise InputError(f"--runs: {', '.join(taken)} already exist: give a new folder")
     data = ensure_data(args.data, args.recipe)
     out: dict = {}
     with tempfile.TemporaryDirectory(prefix="wm_scaling_") as tmp:
@@ -615,13 +627,13 @@ def run_default(args) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         run = Path(tmp) / cfg.preset
         trained = train_for_budget(data, run, cfg, args.minutes, args.max_steps)
-        results = [evaluate(run, data, split, args.clips, args.sample_steps, guidance)
+        results = [evaluate(run, data, split, args.clips, args.sample_steps[0], guidance)
                    for split in ("train", "val")]
         per = perturbed_quality(run, args, guidance) if args.perturb is not None else None
         feed = [feed_rate(data, cfg, w, args.feed_steps, Path(tmp)) for w in args.workers] if args.feed else None
     print(f"\n{cfg.preset} preset trained {trained['steps']} steps in {trained['minutes']} min "
           f"(loss {trained['first_loss']} -> {trained['last_loss']}, mean of the last 20); samples: "
-          f"{args.sample_steps} DDIM steps, guidance text {args.guidance[0]} image {args.guidance[1]}\n")
+          f"{args.sample_steps[0]} DDIM steps, guidance text {args.guidance[0]} image {args.guidance[1]}\n")
     print("| split | clips | who | PSNR moving px (dB) | depth AbsRel moving px | normal mean angle (deg) "
           "| sampling s/clip |")
     print("|---|---|---|---|---|---|---|")

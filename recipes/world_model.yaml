@@ -2,8 +2,8 @@
 # Table-4 tasks and the four others), 700 scenes, four cameras, at the size and clip length the CPU
 # presets train at: 64x64 (`small`; `tiny` resizes to 32x32) and 25 frames, which subsample exactly to
 # the presets' 13 and 9 (every 2nd / 3rd frame).
-#   dataengine build recipes/world_model.yaml    -> ./data/world_model/  (~50 min on 2 cores, ~520 MB:
-#   4.2 s an episode, timed on its first 13 episodes, one per task, with 2 workers)
+#   dataengine build recipes/world_model.yaml    -> ./data/world_model/  (15.4 min on 2 cores, 522 MB:
+#   2800 clips, 2544 train + 256 val, 1.3 s an episode with 2 workers; measured 2026-12-24)
 #   python benchmarks/rgbdn_world_model.py --scaling --data data/world_model --json scaling.json
 # Held out: the val split is whole episodes, and every episode's scene (layout, colours, textures,
 # lighting, camera jitter, distractors) is drawn from its own seed, derived from (seed, source, index):

@@ -67,10 +67,15 @@ def keep_threads():
 def test_scaling_json_and_plot(data, tmp_path, keep_threads):
     out = tmp_path / "scaling.json"
     args = ["--scaling", "--data", str(data), "--shares", "1", "2", "4", "--max-steps", "2", "--clips", "1",
-            "--sample-steps", "2", "--guidance", "1", "1", "--train-config", TINY, "--feed", "--workers", "0",
-            "--feed-steps", "2", "--threads", "1", "--json", str(out)]
+            "--sample-steps", "2", "1", "--guidance", "1", "1", "--train-config", TINY, "--feed", "--workers", "0",
+            "--feed-steps", "2", "--threads", "1", "--runs", str(tmp_path / "runs"), "--json", str(out)]
     assert _bench().main(args) == 0
     result = json.loads(out.read_text())
+    # every sampling step count is scored; the first is the table's; the run folders are kept
+    assert all(set(r["by_sampling_steps"]) == {"2", "1"} and r["sampling_steps"] == 2
+               and r["by_sampling_steps"]["2"]["heldout"] == r["quality"]["heldout"] for r in result["scaling"]["rows"])
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["run_1", "run_2", "run_4"]
+    assert all((tmp_path / "runs" / n / "checkpoints" / "latest").is_file() for n in ("run_1", "run_2", "run_4"))
     assert set(result["quality"]["heldout"]) == {"model", "copy_first_frame"}
     assert METRICS <= set(result["quality"]["heldout"]["model"])
     rows = result["scaling"]["rows"]
@@ -103,6 +108,12 @@ def test_perturbed_recipe_is_new_held_out_scenes(tmp_path):
 def test_bad_options_are_named(argv, message, data, capsys):
     assert _bench().main(["--scaling", "--data", str(data), *argv]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_runs_that_exist_are_refused_before_training(data, tmp_path, capsys):
+    (tmp_path / "run_1").mkdir()
+    assert _bench().main(["--scaling", "--data", str(data), "--shares", "1", "--runs", str(tmp_path)]) == 2
+    assert "run_1 already exist: give a new folder" in capsys.readouterr().err
 
 
 def test_perturbed_held_out_quality(data, tmp_path):
