@@ -66,7 +66,7 @@ def check_request(instruction, embodiment, seed: int, frames: int | None, steps:
 
 def generate(run: Path, image: Path, instruction: str, out: Path, embodiment: str = "franka_panda",
              depth: Path | None = None, normal: Path | None = None, seed: int = 0,
-             frames: int | None = None, steps: int | None = None, guidance: Guidance = Guidance(),
+             frames: int | None = None, steps: int | None = None, guidance: Guidance | None = None,
              layout: str = "dataset", depth_scale: float = DEFAULT_DEPTH_SCALE) -> Path:
     # Everything the user gave is checked before the model loads and before the work.
     check_request(instruction, embodiment, seed, frames, steps)
@@ -178,7 +178,7 @@ def run(args) -> int:
             raise InputError(f"--{name} {path}: no such file")
     if args.near is not None and args.far is not None and args.near >= args.far:
         raise InputError(f"--near {args.near} must be less than --far {args.far}")
-    guidance = Guidance(1.0, 1.0) if args.no_guidance else Guidance()
+    guidance = Guidance(1.0, 1.0) if args.no_guidance else None      # None: the run's objective's
     out = generate(args.run, args.image, args.instruction, args.out, args.embodiment, args.depth,
                    args.normal, args.seed, args.frames, args.steps, guidance, args.layout, args.depth_scale)
     print(f"wrote {out} (one sample) and {out / 'preview.mp4'}"

@@ -85,6 +85,8 @@ class RGBDNTransformer(nn.Module):
         if C6 != 6 * C or h % p or w % p:
             raise ValueError(f"latents {tuple(latents.shape)}: expected [B, F, {6 * C}, h, w] with h, w "
                              f"multiples of {p}")
+        if self.cfg.first_frame_everywhere:
+            latents = first_frame_everywhere(latents, C)
         rotary = rotary_embedding(self.cfg, F, h // p, w // p, latents.device)
         rgb = self.transformer(latents, text, timestep, image_rotary_emb=rotary, return_dict=False)[0]
         hidden, self._final_hidden = self._final_hidden, None
@@ -107,6 +109,18 @@ class RGBDNTransformer(nn.Module):
 
     def config_dict(self) -> dict:
         return asdict(self.cfg)
+
+
+def first_frame_everywhere(latents: torch.Tensor, C: int) -> torch.Tensor:
+    """[B, F, 6C, h, w] model input ([v_t, v_0, d_t, d_0, n_t, n_0], batches.model_input) with frame
+    0's conditioning channels copied to every frame. CogVideoX-I2V conditions frame 0 only (zeros
+    after it), so a frame's token must find its first-frame content by attention; a small model
+    learns the change from the first frame faster when each token sees it in place (measured:
+    docs/design/cpu_presets.md). Classifier-free guidance's unconditional pass (zero conditioning)
+    stays zero."""
+    x = latents.unflatten(2, (3, 2, C))                  # [B, F, modality, (noisy, condition), C, h, w]
+    cond = x[:, :1, :, 1:].expand(-1, x.shape[1], -1, -1, -1, -1, -1)
+    return torch.cat([x[:, :, :, :1], cond], dim=3).flatten(2, 4)
 
 
 def rotary_embedding(cfg: ModelConfig, frames: int, grid_h: int, grid_w: int, device):

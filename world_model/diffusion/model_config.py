@@ -20,6 +20,7 @@ class ModelConfig:
     patch: int = 2
     dn_hidden: int | None = None    # DN head width (default: width / 4, as released)
     learned_positions: bool = False  # CogVideoX-5b-I2V's learned positions beside RoPE (the release drops them)
+    first_frame_everywhere: bool = False   # every frame's conditioning channels get the first frame (model.py)
 
     @property
     def width(self) -> int:

@@ -165,7 +165,7 @@ class TesserActPipeline:
         return text, uncond
 
     def predict_item(self, item: dict, prompt: str, frames: int, seed: int = 0, steps: int | None = None,
-                     guidance: Guidance = Guidance(), generator: torch.Generator | None = None) -> torch.Tensor:
+                     guidance: Guidance | None = None, generator: torch.Generator | None = None) -> torch.Tensor:
         """Decoded images [frames', 9, H, W] in [-1, 1] (RGB | depth | normals) from a loader-like
         first-frame item (generate.first_frame); frames' is what the codec returns for `frames`."""
         b = batches.make_batch(batches.collate([item], self.modalities), self.codec)
@@ -176,7 +176,7 @@ class TesserActPipeline:
                    uncond_text=None if uncond is None else uncond.to(dev, dtype), generator=generator)
         return batches.decode(self.codec, z.float().cpu())[0]
 
-    def predict_clip(self, item: dict, seed: int = 0, steps: int | None = None, guidance: Guidance = Guidance(),
+    def predict_clip(self, item: dict, seed: int = 0, steps: int | None = None, guidance: Guidance | None = None,
                      where: str = "") -> dict[str, np.ndarray]:
         """The run's RGB, relative depth and normals [T, H, W(, C)] for a loader item's clip, from its
         first frame, instruction and robot (what `world-model sample`, `evaluate` and Table 2's
@@ -200,7 +200,7 @@ class TesserActPipeline:
 
     def __call__(self, image: np.ndarray, prompt: str, depth: np.ndarray | None = None,
                  normal: np.ndarray | None = None, num_frames: int | None = None,
-                 guidance: Guidance = Guidance(), generator: torch.Generator | None = None,
+                 guidance: Guidance | None = None, generator: torch.Generator | None = None,
                  steps: int | None = None, seed: int = 0) -> RGBDNFrames:
         from .first_frame import frame_item
 

@@ -136,6 +136,10 @@ def save_released(model: RGBDNTransformer, folder: str | Path, dtype: torch.dtyp
 
     from dataengine.api import atomic_write_bytes
 
+    if model.cfg.first_frame_everywhere:
+        raise InputError(f"{folder}: the model conditions every frame on the first one "
+                         "(first_frame_everywhere, the tiny preset's); the release's model conditions frame 0 "
+                         "only, so its format cannot hold this model")
     root = Path(folder)
     root.mkdir(parents=True, exist_ok=True)
     state = to_released({k: v.detach().to(dtype or v.dtype).contiguous() for k, v in model.state_dict().items()},

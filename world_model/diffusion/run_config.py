@@ -54,6 +54,7 @@ class ModelSection(Strict):
     patch: int = Field(2, ge=1, le=4)
     dn_hidden: int | None = Field(None, ge=1, le=8192)
     learned_positions: bool = False
+    first_frame_everywhere: bool = False
 
 
 class TrainSection(Strict):

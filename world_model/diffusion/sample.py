@@ -50,7 +50,7 @@ class Known:
 
 @torch.no_grad()
 def sample(model, schedule: Schedule, first: torch.Tensor, frames: int, text: torch.Tensor,
-           seed: int = 0, steps: int | None = None, guidance: Guidance = Guidance(),
+           seed: int = 0, steps: int | None = None, guidance: Guidance | None = None,
            uncond_text: torch.Tensor | None = None, generator: torch.Generator | None = None,
            known: Known | None = None) -> torch.Tensor:
     """first: [B, 1, 3C, h, w] first-frame latents (rgb | depth | normal); text: [B, L, D];
@@ -58,7 +58,9 @@ def sample(model, schedule: Schedule, first: torch.Tensor, frames: int, text: to
     of the empty prompt: `schedule.unconditional_text(encoder, B)`). Returns clean latents [B, frames, 3C, h, w] on
     first's device (the model's). The noise comes from a CPU generator (`generator`, else one
     seeded with `seed`), so a seed gives the same sample on every device (up to arithmetic).
-    known: parts held fixed (inpainting, this module's docstring); `frames` must be its frames."""
+    known: parts held fixed (inpainting, this module's docstring); `frames` must be its frames.
+    guidance: None is the objective's default (`Schedule.default_guidance`)."""
+    guidance = guidance or schedule.default_guidance
     sched = schedule.sampling_scheduler(steps)
     gen = generator if generator is not None else torch.Generator().manual_seed(seed)
     B, _, C3, h, w = first.shape

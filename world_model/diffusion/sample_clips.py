@@ -25,7 +25,7 @@ from .sample import Guidance
 
 def sample_clips(run: Path, data: str, out: Path, keys=None, samples: int | None = None,
                  split: str | None = None, seeds=(0,), steps: int | None = None,
-                 guidance: Guidance = Guidance()) -> Path:
+                 guidance: Guidance | None = None) -> Path:
     from dataengine import open_dataset
     from dataengine.api import write_episodes
 
@@ -94,6 +94,6 @@ def run(args) -> int:
     if len(args.seeds) > MAX_SEEDS:
         raise InputError(f"--seeds: {len(args.seeds)} seeds, at most {MAX_SEEDS}")
     out = sample_clips(args.run, args.data, args.out, args.keys, args.samples, args.split, args.seeds,
-                       args.steps, Guidance(1.0, 1.0) if args.no_guidance else Guidance())
+                       args.steps, Guidance(1.0, 1.0) if args.no_guidance else None)
     print(f"wrote {out}")
     return 0

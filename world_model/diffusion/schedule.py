@@ -37,6 +37,7 @@ class Objective:
     schedulers: dict                # sampler -> diffusers scheduler class name
     guide: Callable                 # the guidance rule (guidance.py)
     from_first: bool = False        # denoises the change from the first frame; outputs start at zero
+    guidance: tuple[float, float] = (7.5, 1.5)   # default (text, image) scales; (1, 1): one pass
     empty_prompt_uncond: bool = False   # "without text" is the empty prompt's embedding (else zeros)
 
     def scheduler_options(self) -> dict:
@@ -50,7 +51,10 @@ OBJECTIVES = {
                        guidance.every_frame),
     "release": Objective("v_prediction", True, "trailing", "dpm", {**_STOCK, "dpm": "CogVideoXDPMScheduler"},
                          guidance.as_released, empty_prompt_uncond=True),
-    "residual": Objective("sample", True, "trailing", "ddim", _STOCK, guidance.every_frame, from_first=True),
+    # unguided by default: with the released scales the CPU presets' samples fall below copying the
+    # first frame (docs/design/cpu_presets.md)
+    "residual": Objective("sample", True, "trailing", "ddim", _STOCK, guidance.every_frame, from_first=True,
+                          guidance=(1.0, 1.0)),
 }
 
 
@@ -146,6 +150,12 @@ class Schedule:
 
     def guide(self, model, x, cond, text, no_text, t, g: guidance.Guidance) -> torch.Tensor:
         return self.rules.guide(model, x, cond, text, no_text, t, g)
+
+    @property
+    def default_guidance(self) -> guidance.Guidance:
+        """The scales a sampler uses when none are given: the release's 7.5 and 1.5, none for the
+        residual objective."""
+        return guidance.Guidance(*self.rules.guidance)
 
     def unconditional_text(self, text_encoder, n: int) -> torch.Tensor | None:
         """The "without text" embedding guidance uses: the empty prompt's (as released) or None

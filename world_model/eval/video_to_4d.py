@@ -23,7 +23,7 @@ from world_model.text_input import check_text
 
 @torch.no_grad()
 def predict_geometry(model, schedule, codec, text_encoder, item: dict, seed: int = 0, steps: int | None = None,
-                     guidance: Guidance = Guidance()) -> dict[str, np.ndarray]:
+                     guidance: Guidance | None = None) -> dict[str, np.ndarray]:
     """{"depth": relative [T, H, W] (0 = near), "normal": [T, H, W, 3] OpenCV} for a loader item."""
     b = batches.make_batch(batches.collate([item]), codec)
     words = [check_text(str(item[f]), f"clip {item.get('key')!r}: {f}") for f in ("instruction", "embodiment")]

@@ -88,7 +88,7 @@ def _planners(args) -> list:
 
     from .planner import load_planner
 
-    guidance = Guidance(1.0, 1.0) if args.wm_no_guidance else Guidance()
+    guidance = Guidance(1.0, 1.0) if args.wm_no_guidance else None   # None: the world model's objective's
     return [load_planner(r, args.wm_steps, guidance, keep_static=not args.wm_whole_frames) for r in args.world_model]
 
 

@@ -40,7 +40,7 @@ class WorldModelPlanner:
     train_cfg: dict
     checkpoint: str
     steps: int | None = None          # sampling steps (None: the schedule's default, 50)
-    guidance: object = None           # sample.Guidance (None: the release's scales)
+    guidance: object = None           # sample.Guidance (None: the world model objective's default)
     keep_static: bool = True          # predicted_states: the observation where the model predicts no change
 
     @property
@@ -76,7 +76,7 @@ class WorldModelPlanner:
         from world_model.diffusion import batches
         from world_model.diffusion import modality_images as M
         from world_model.diffusion.first_frame import frame_item
-        from world_model.diffusion.sample import Guidance, sample
+        from world_model.diffusion.sample import sample
         from world_model.common.text import prompt
 
         size = (int(self.train_cfg["height"]), int(self.train_cfg["width"]))
@@ -89,7 +89,7 @@ class WorldModelPlanner:
         b = batches.make_batch(batches.collate(items, self.modalities), self.codec)
         text = self.text([prompt(instruction, EMBODIMENT)] * len(items))
         z = sample(self.model, self.schedule, b.cond[:, :1], self.frames, text, seed=seed, steps=self.steps,
-                   guidance=self.guidance or Guidance())
+                   guidance=self.guidance)
         video = batches.decode(self.codec, z)                                   # [B, F, 9, h, w]
         rgb = M.image_to_rgb(video[:, :, :3]).permute(0, 1, 3, 4, 2).numpy()
         rel = M.image_to_relative_depth(video[:, :, 3:6])[:, :, 0].numpy() if self.has_depth else None

@@ -13,7 +13,8 @@ from world_model.diffusion.model import RGBDNTransformer, get_preset
 from world_model.diffusion.released import from_released, load_released, save_released, to_released
 
 TINY = get_preset("tiny", layers=1, heads=2, head_dim=16, latent_channels=4, text_dim=8,
-                  max_text_tokens=4, time_embed_dim=16, sample_frames=3, sample_height=8, sample_width=8)
+                  max_text_tokens=4, time_embed_dim=16, sample_frames=3, sample_height=8, sample_width=8,
+                  first_frame_everywhere=False)     # the release's layout: conditioning on frame 0 only
 
 
 def _inputs(seed=0, B=2, F=3, h=8, w=8):
@@ -104,3 +105,45 @@ def test_missing_folder_and_files_are_named(tmp_path):
     (tmp_path / "empty" / "config.json").write_text("{}")
     with pytest.raises(InputError, match="no weights"):
         load_released(tmp_path / "empty")
+
+
+def test_first_frame_everywhere_copies_frame_zeros_conditioning_only():
+    """Hand-checked layout: channels [v_t, v_0, d_t, d_0, n_t, n_0] of C each; frames 1.. get frame
+    0's v_0, d_0, n_0 and keep their own noisy v_t, d_t, n_t."""
+    from world_model.diffusion.model import first_frame_everywhere
+
+    C, F = 2, 3
+    x = torch.arange(F * 6 * C, dtype=torch.float32).reshape(1, F, 6 * C, 1, 1)
+    y = first_frame_everywhere(x, C)
+    noisy = [0, 1, 4, 5, 8, 9]
+    cond = [2, 3, 6, 7, 10, 11]
+    assert torch.equal(y[:, :, noisy], x[:, :, noisy])
+    assert torch.equal(y[:, :, cond], x[:, :1, cond].expand(-1, F, -1, -1, -1))
+    assert y.shape == x.shape
+
+
+def test_first_frame_everywhere_changes_what_later_frames_see():
+    import dataclasses
+
+    torch.manual_seed(0)
+    model = RGBDNTransformer(dataclasses.replace(TINY, first_frame_everywhere=True)).eval()
+    x, text, t = _inputs()
+    C = TINY.latent_channels
+    x[:, 1:, C:2 * C] = 0                               # the I2V layout: conditioning on frame 0 only
+    moved = x.clone()
+    moved[:, 0, C:2 * C] += 1.0                        # another first frame ...
+    with torch.no_grad():
+        a, b = model(x, text, t), model(moved, text, t)
+        later = x.clone()
+        later[:, 1:, C:2 * C] = 5.0                    # ... while later frames' own conditioning is ignored
+        assert torch.equal(model(later, text, t), a)
+    assert not torch.allclose(a[:, 1:], b[:, 1:])
+
+
+def test_the_release_format_refuses_a_model_conditioned_on_every_frame(tmp_path):
+    import dataclasses
+
+    model = RGBDNTransformer(dataclasses.replace(TINY, first_frame_everywhere=True))
+    with pytest.raises(InputError, match="first_frame_everywhere"):
+        save_released(model, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
