@@ -2,7 +2,9 @@
 training run (TrainConfig) and the codec its latents come from. `world-model train --preset`,
 model.get_preset and train.TRAIN_PRESETS all read this one table.
 
-- tiny:  2 CPU cores, minutes: pixel-unshuffle latents of 32x32 RGB-DN clips (C = 12), MiniLM text;
+- tiny:  2 CPU cores, minutes: pixel-unshuffle latents of 32x32 RGB-DN clips (C = 12), MiniLM text,
+         the first frame as every frame's conditioning (model.first_frame_everywhere: measured on
+         unseen scenes, docs/design/cpu_presets.md);
 - small: a CPU-hours / small-GPU model on 64x64 clips;
 - paper: CogVideoX-5b-I2V (42 layers, 48 x 64 heads, T5-XXL text, VAE latents of 16 channels,
   49 frames 480x640 -> 13 x 60 x 80 latents), trained as released. RoPE only, as released: the
@@ -46,7 +48,8 @@ PIXELS = {"name": "pixel_unshuffle", "factor": 2}
 PRESETS: dict[str, Preset] = {p.train.preset: p for p in (
     _preset("tiny", ModelConfig(layers=2, heads=2, head_dim=32, latent_channels=12, text_dim=384,
                                 max_text_tokens=32, time_embed_dim=64, sample_frames=9, sample_height=16,
-                                sample_width=16), PIXELS),
+                                sample_width=16, first_frame_everywhere=True), PIXELS,
+            lr=1e-3),                # measured against 3e-4 on unseen scenes (docs/design/cpu_presets.md)
     _preset("small", ModelConfig(layers=8, heads=4, head_dim=64, latent_channels=12, text_dim=384,
                                  max_text_tokens=32, time_embed_dim=256, sample_frames=13, sample_height=32,
                                  sample_width=32), PIXELS,
