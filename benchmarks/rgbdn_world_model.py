@@ -4,15 +4,19 @@ clip, and the `tiny` preset trained for a fixed wall-clock budget against copyin
 the same run. (Not named world_model.py: a script's folder comes first on sys.path, and that name
 would shadow the `world_model` package for every benchmark here.)
 
-    python benchmarks/rgbdn_world_model.py [--data data/quickstart] [--minutes 10] [--max-steps N]
-                                           [--clips 8] [--guidance 1 1] [--sample-steps 25] [--json out.json]
+    python benchmarks/rgbdn_world_model.py [--data data/world_model] [--minutes 20] [--max-steps N]
+                                           [--clips 32] [--guidance 1 1] [--sample-steps 1 25] [--json out.json]
 
 Training stops at --minutes of wall-clock or --max-steps optimizer steps, whichever comes first
 (on a shared machine a step budget keeps runs comparable; both are printed). --guidance gives the
-text and image CFG scales used for the model's samples (7.5 1.5 as released; 1 1 turns it off).
+text and image CFG scales used for the model's samples (default: the preset objective's, none for
+the CPU presets; 7.5 1.5 as released). Each --sample-steps value is scored; the first gives the
+JSON's `quality` (1 step is the model's mean prediction, the posterior mean of the clip; more
+steps draw a sample).
 
-The data is a built dataset (default: the quickstart recipe, built here if missing) with train and
-val splits. Training uses the train split only; "held-out" is the val split.
+The data is a built dataset with train and val splits (default: recipes/world_model.yaml's, built
+here if missing, ~15 min; its val split is unseen scenes; the quickstart: --data data/quickstart
+--recipe recipes/quickstart.yaml). Training uses the train split only; "held-out" is the val split.
 
     python benchmarks/rgbdn_world_model.py --scaling [--data data/world_model] [--shares 12 96 600]
                                            [--preset tiny] [--perturb [FACTOR ...]] [--feed] [--json out.json]
@@ -162,10 +166,13 @@ def _sync(dev: torch.device) -> None:
         torch.cuda.synchronize(dev)
 
 
-def evaluate(run: Path, data: str, split: str, clips: int, steps: int, guidance: Guidance) -> dict:
+def evaluate(run: Path, data: str, split: str, clips: int, steps: int, guidance: Guidance | None) -> dict:
+    """The run's predictions of `clips` clips of `split` against copying the first frame, on moving
+    pixels. guidance None: the run's objective's default (schedule.Objective)."""
     from dataengine import open_dataset
 
     pipe = load_pipeline(run)
+    guidance = guidance or pipe.schedule.default_guidance
     cfg = pipe.config
     ds = open_dataset(data, split=split, modalities=["rgb", "depth", "normal"], num_frames=cfg["frames"],
                       resize=(cfg["height"], cfg["width"]))
@@ -503,15 +510,15 @@ def parse_args(argv=None) -> argparse.Namespace:
     from dataengine.sources.pybullet.perturb import FACTORS
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", type=Path, help="a built dataset (default: data/quickstart; data/world_model "
-                    "with --scaling), built from --recipe if missing")
-    ap.add_argument("--recipe", type=Path, help="the data's recipe (default: recipes/quickstart.yaml; "
-                    "recipes/world_model.yaml with --scaling)")
-    ap.add_argument("--minutes", type=float, default=10.0, help="training wall-clock budget (per share)")
+    ap.add_argument("--data", type=Path, help="a built dataset (default: data/world_model), built from --recipe "
+                    "if missing")
+    ap.add_argument("--recipe", type=Path, help="the data's recipe (default: recipes/world_model.yaml)")
+    ap.add_argument("--minutes", type=float, default=20.0, help="training wall-clock budget (per share)")
     ap.add_argument("--clips", type=int, help="clips evaluated per split (default 8; 32 with --scaling)")
     ap.add_argument("--max-steps", type=int, default=10**9, help="training step budget (per share)")
-    ap.add_argument("--guidance", type=float, nargs=2, default=[7.5, 1.5], metavar=("TEXT", "IMAGE"))
-    ap.add_argument("--sample-steps", type=int, nargs="+", default=[25],
+    ap.add_argument("--guidance", type=float, nargs=2, metavar=("TEXT", "IMAGE"),
+                    help="CFG scales (default: the preset objective's; the CPU presets': 1 1, none)")
+    ap.add_argument("--sample-steps", type=int, nargs="+", default=[1, 25],
                     help="sampling steps (--scaling: each is scored; the first is the table's and the JSON's "
                     "quality; 1 step is the model's mean prediction, the posterior mean of the clean clip)")
     ap.add_argument("--presets", nargs="*", default=["tiny", "small"],
@@ -544,8 +551,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         if args.threads < 1:
             ap.error("--threads must be at least 1")
         torch.set_num_threads(args.threads)
-    default = "world_model" if args.scaling else "quickstart"
-    args.clips = args.clips if args.clips is not None else (32 if args.scaling else 8)
+    default = "world_model"     # unseen scenes held out (the quickstart's 12 episodes: --data/--recipe)
+    args.clips = args.clips if args.clips is not None else 32
     args.data = args.data or ROOT / "data" / default
     args.recipe = args.recipe or ROOT / "recipes" / f"{default}.yaml"
     if args.perturb is not None:
@@ -572,7 +579,7 @@ def main(argv=None) -> int:
 
 
 def run_scaling(args) -> dict:
-    cfg, guidance = train_config(args.preset, args.train_config), Guidance(*args.guidance)
+    cfg, guidance = train_config(args.preset, args.train_config), (Guidance(*args.guidance) if args.guidance else None)
     taken = [str(args.runs / f"run_{n}") for n in args.shares if args.runs and (args.runs / f"run_{n}").exists()]
     if taken:
         raise InputError(f"--runs: {', '.join(taken)} already exist: give a new folder")
@@ -614,7 +621,7 @@ def run_default(args) -> dict:
         print(f"| {r['preset']} | {r['params_M']} | {r['batch']} x {r['frames']} x {r['size']} | "
               f"{r['device']}, {r['precision']} | {r['step_s']} | {r['clips_per_s']} | {r['peak_rss_GB']} | "
               f"{r['peak_gpu_GB'] if r['peak_gpu_GB'] is not None else '-'} |")
-    cfg, guidance = train_config(args.preset, args.train_config), Guidance(*args.guidance)
+    cfg, guidance = train_config(args.preset, args.train_config), (Guidance(*args.guidance) if args.guidance else None)
     if args.skip_quality:
         out = {"presets": to_json(timing, {}, [])["presets"]}
         if args.feed:
@@ -627,22 +634,25 @@ def run_default(args) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         run = Path(tmp) / cfg.preset
         trained = train_for_budget(data, run, cfg, args.minutes, args.max_steps)
-        results = [evaluate(run, data, split, args.clips, args.sample_steps[0], guidance)
-                   for split in ("train", "val")]
+        results = [evaluate(run, data, split, args.clips, steps, guidance)
+                   for split in ("train", "val") for steps in args.sample_steps]
         per = perturbed_quality(run, args, guidance) if args.perturb is not None else None
         feed = [feed_rate(data, cfg, w, args.feed_steps, Path(tmp)) for w in args.workers] if args.feed else None
     print(f"\n{cfg.preset} preset trained {trained['steps']} steps in {trained['minutes']} min "
           f"(loss {trained['first_loss']} -> {trained['last_loss']}, mean of the last 20); samples: "
-          f"{args.sample_steps[0]} DDIM steps, guidance text {args.guidance[0]} image {args.guidance[1]}\n")
-    print("| split | clips | who | PSNR moving px (dB) | depth AbsRel moving px | normal mean angle (deg) "
-          "| sampling s/clip |")
-    print("|---|---|---|---|---|---|---|")
+          f"DDIM, guidance text {results[0]['guidance'][0]} image {results[0]['guidance'][1]}; quality: "
+          f"{args.sample_steps[0]} sampling steps\n")
+    print("| split | clips | who | sampling steps | PSNR moving px (dB) | depth AbsRel moving px "
+          "| normal mean angle (deg) | sampling s/clip |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in results:
         for who in ("model", "copy_first_frame"):
             s = r[who]
-            print(f"| {r['split']} | {r['clips']} | {who} | {s['psnr']:.2f} | {s['abs_rel']:.4f} | "
-                  f"{s['normal_deg']:.2f} | {r['sampling_s_per_clip'] if who == 'model' else '-'} |")
-    out = to_json(timing, trained, results)
+            print(f"| {r['split']} | {r['clips']} | {who} | {r['sampling_steps']} | {s['psnr']:.2f} | "
+                  f"{s['abs_rel']:.4f} | {s['normal_deg']:.2f} | "
+                  f"{r['sampling_s_per_clip'] if who == 'model' else '-'} |")
+    out = to_json(timing, trained, [r for r in results if r["sampling_steps"] == args.sample_steps[0]])
+    out["evaluation"] = results
     if per is not None:
         out["quality"]["perturbed"] = per
         print_perturbed(per)

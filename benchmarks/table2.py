@@ -61,6 +61,8 @@ def train_all(data: str, runs: Path, steps: int, pointe_steps: int) -> dict:
             "estimator": lambda out: train_frame_estimator(data, out, FrameEstimatorConfig(
                 **size, batch_size=tiny.batch_size), steps),
             "pointe": lambda out: train_pointe(data, out, PointETrainConfig(**size), pointe_steps)}
+    if pointe_steps == 0:
+        del jobs["pointe"]              # --pointe-steps 0: no 4D Point-E row
     minutes = {}
     for name, job in jobs.items():
         out = runs / name
@@ -92,7 +94,7 @@ def main() -> int:
     ap.add_argument("--data", type=Path, default=ROOT / "data" / "quickstart")
     ap.add_argument("--reuse", type=Path, help="runs folder: what it holds is reused, the rest trained into it")
     ap.add_argument("--steps", type=int, default=2000, help="optimizer steps of the tiny preset, twin, estimator")
-    ap.add_argument("--pointe-steps", type=int, default=2000)
+    ap.add_argument("--pointe-steps", type=int, default=2000, help="4D Point-E's training steps (0: no Point-E row)")
     ap.add_argument("--clips", type=int, default=32, help="held-out clips at most")
     ap.add_argument("--samples-per-clip", type=int, default=2)
     ap.add_argument("--sample-steps", type=int, default=25)
@@ -116,14 +118,15 @@ def main() -> int:
         runs.mkdir(parents=True, exist_ok=True)
         minutes = train_all(data, runs, args.steps, args.pointe_steps)
         extra = Baselines.build(runs / "tiny_rgb", runs / "estimator", args.depth_weights, args.normal_weights,
-                                runs / "pointe", args.refine)
+                                runs / "pointe" if args.pointe_steps else None, args.refine)
         result = evaluate_table2(runs / "tiny", data, "val", args.samples_per_clip, args.clips, args.sample_steps,
                                  extra=extra, progress=True)
         result.pop("_videos")
         t3 = table3(runs / "tiny", data, args, extra.rgb_only.estimators) if 3 in args.tables else None
     k10 = extrapolate(result, args.samples_per_clip)
     print(f"\ntraining minutes (None: reused): {minutes}; steps {args.steps}, Point-E {args.pointe_steps}")
-    print(f"4D Point-E: {result['baselines']['pointe_4d']['parameters']:,} parameters")
+    if args.pointe_steps:
+        print(f"4D Point-E: {result['baselines']['pointe_4d']['parameters']:,} parameters")
     per32 = 32 / max(result["clips"], 1)
     print(f"evaluation of {result['clips']} clips, K = {args.samples_per_clip}, {args.sample_steps} sampling steps, "
           f"refine {args.refine}: {result['seconds'] / 60:.2f} min (K = 10: ~{k10 / 60:.1f} min); per 32 clips "

@@ -82,7 +82,7 @@ def test_scaling_json_and_plot(data, tmp_path, keep_threads):
     assert [r["train_episodes"] for r in rows] == [1, 2, 4]
     assert all(r["training"]["steps"] == 2 and METRICS <= set(r["quality"]["heldout"]["copy_first_frame"])
                for r in rows)
-    assert result["scaling"]["budget"] == {"minutes": 10.0, "max_steps": 2}
+    assert result["scaling"]["budget"] == {"minutes": 20.0, "max_steps": 2}
     assert result["scaling"]["torch_threads"] == 1
     feed = result["feed"][0]
     assert feed["workers"] == 0 and feed["end_to_end_samples_per_s"] > 0 and feed["model_only_samples_per_s"] > 0
@@ -138,3 +138,18 @@ def test_threads_below_one_is_a_usage_error(capsys):
     with pytest.raises(SystemExit) as exc:
         _bench().main(["--threads", "0"])
     assert exc.value.code == 2 and "--threads must be at least 1" in capsys.readouterr().err
+
+
+def test_default_run_scores_train_and_heldout_at_each_sampling_step_count(data, tmp_path, keep_threads):
+    out = tmp_path / "wm.json"
+    args = ["--data", str(data), "--presets", "--max-steps", "2", "--clips", "1", "--sample-steps", "2", "1",
+            "--train-config", TINY, "--threads", "1", "--json", str(out)]
+    assert _bench().main(args) == 0
+    result = json.loads(out.read_text())
+    assert set(result["quality"]) == {"train", "heldout"}
+    assert METRICS <= set(result["quality"]["heldout"]["model"]) and result["training"]["steps"] == 2
+    runs = {(r["split"], r["sampling_steps"]) for r in result["evaluation"]}
+    assert runs == {("train", 2), ("train", 1), ("val", 2), ("val", 1)}
+    # the quality is the first step count's; guidance is the residual objective's default (none)
+    val2 = next(r for r in result["evaluation"] if r["split"] == "val" and r["sampling_steps"] == 2)
+    assert result["quality"]["heldout"]["model"]["psnr"] == val2["model"]["psnr"] and val2["guidance"] == [1.0, 1.0]
