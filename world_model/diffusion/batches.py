@@ -88,13 +88,19 @@ def images(batch: dict) -> torch.Tensor:
 
 
 def encode(codec, imgs: torch.Tensor) -> torch.Tensor:
-    """[B, T, 9, H, W] images -> [B, F, 3C, h, w] latents (each modality through the codec)."""
-    return torch.cat([codec.encode(imgs[:, :, 3 * k:3 * k + 3]) for k in range(3)], dim=2)
+    """[B, T, 9, H, W] images -> [B, F, 3C, h, w] latents (each modality through the codec; depth
+    bent by the codec's depth curve first)."""
+    parts = [imgs[:, :, 3 * k:3 * k + 3] for k in range(3)]
+    parts[1] = M.curve_depth_image(parts[1], codec.depth_curve)
+    return torch.cat([codec.encode(part) for part in parts], dim=2)
 
 
 def decode(codec, z: torch.Tensor) -> torch.Tensor:
+    """encode's inverse: [B, F, 3C, h, w] latents -> [B, T, 9, H, W] images (linear depth)."""
     C = z.shape[2] // 3
-    return torch.cat([codec.decode(z[:, :, k * C:(k + 1) * C]) for k in range(3)], dim=2)
+    parts = [codec.decode(z[:, :, k * C:(k + 1) * C]) for k in range(3)]
+    parts[1] = M.uncurve_depth_image(parts[1], codec.depth_curve)
+    return torch.cat(parts, dim=2)
 
 
 def make_batch(batch: dict, codec, gen: torch.Generator | None = None, augment: bool = False) -> Batch:

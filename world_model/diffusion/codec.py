@@ -4,6 +4,10 @@
 f x f pixel blocks become channels ([3, H, W] -> [3 f^2, H/f, W/f]); no temporal compression, so any
 frame count round-trips. Chosen over a tiny trained VAE for the CPU presets because it costs
 nothing, cannot lose detail that a small VAE would blur, and needs no training run of its own.
+Its `depth_curve` k (0: linear, as released) bends the depth image before the latents
+(modality_images.curve_depth_image: k = 9 is exactly inverse depth for a clip whose far end is
+10x its near end), so that a prediction between two surfaces lands near the nearer one; decoding
+bends it back, so everything after the codec sees the released linear depth image.
 
 `CogVideoXVAE`: diffusers' AutoencoderKLCogVideoX from a local folder (frozen) for the full-size
 presets: 8x spatial, 4x temporal compression, 16 latent channels. It round-trips only 8k+1 frames
@@ -21,12 +25,18 @@ from dataengine.api import InputError, check_folder
 
 
 class PixelUnshuffle:
-    def __init__(self, factor: int = 2):
-        self.factor = factor
+    def __init__(self, factor: int = 2, depth_curve: float = 0.0):
+        if factor < 1 or not 0 <= depth_curve <= 1000:
+            raise InputError(f"pixel-unshuffle codec: factor {factor} must be >= 1 and depth_curve "
+                             f"{depth_curve} in [0, 1000]")
+        self.factor, self.depth_curve = factor, float(depth_curve)
         self.channels = 3 * factor * factor
 
     def describe(self) -> dict:
-        return {"name": "pixel_unshuffle", "factor": self.factor}
+        desc = {"name": "pixel_unshuffle", "factor": self.factor}
+        if self.depth_curve:      # runs from before the curve describe themselves as they did
+            desc["depth_curve"] = self.depth_curve
+        return desc
 
     def check(self, frames: int, height: int, width: int) -> None:
         if height % self.factor or width % self.factor:
@@ -49,6 +59,7 @@ class PixelUnshuffle:
 
 class CogVideoXVAE:
     """Frozen AutoencoderKLCogVideoX from a local diffusers folder (e.g. CogVideoX-5b-I2V/vae)."""
+    depth_curve = 0.0             # the release's VAE latents hold the linear depth image
 
     def __init__(self, folder: str | Path, device="cpu", dtype=torch.float32):
         from diffusers import AutoencoderKLCogVideoX
@@ -89,5 +100,5 @@ def make_codec(desc: dict):
     if desc.get("name") == "cogvideox_vae":
         return CogVideoXVAE(desc["folder"])
     if desc.get("name") == "pixel_unshuffle":
-        return PixelUnshuffle(int(desc.get("factor", 2)))
+        return PixelUnshuffle(int(desc.get("factor", 2)), float(desc.get("depth_curve", 0.0)))
     raise InputError(f"unknown codec {desc!r}")

@@ -7,6 +7,10 @@
 - Normals: the dataset's OpenCV camera frame (x right, y down, z forward, facing the camera) to the
   released OpenGL axes (x right, y up, z towards the viewer): (x, y, z) -> (x, -y, -z); the model's
   image is (n + 1) / 2 mapped to [-1, 1], i.e. n itself. Invalid pixels are 0.
+- A depth curve k >= 0 (a codec's, codec.py) bends the depth image for the latents only:
+  relative depth r (0 = near) -> u = (k + 1) r / (1 + k r), inverse depth normalised to [0, 1] for
+  a clip whose far end is k + 1 times its near end; k = 0 is the identity. Per pixel, so it needs
+  no clip's range to undo: r = u / (k + 1 - k u).
 - A mask per sample and modality says what was given, so clips without normals or depth still
   train the rest (the loss ignores what is absent).
 """
@@ -39,6 +43,22 @@ def image_to_relative_depth(img: torch.Tensor) -> torch.Tensor:
     """[B, T, 3, H, W] in [-1, 1] -> relative depth [B, T, 1, H, W] in [0, 1], 0 = near."""
     near1 = (img.mean(dim=2, keepdim=True) + 1) / 2
     return 1 - near1.clamp(0, 1)
+
+
+def curve_depth_image(img: torch.Tensor, k: float) -> torch.Tensor:
+    """A depth image in [-1, 1] (near = 1) -> the curved image the latents hold (near = 1)."""
+    if k == 0:
+        return img
+    r = ((1 - img) / 2).clamp(0, 1)
+    return 1 - 2 * (k + 1) * r / (1 + k * r)
+
+
+def uncurve_depth_image(img: torch.Tensor, k: float) -> torch.Tensor:
+    """curve_depth_image's inverse (values outside [-1, 1] clamped first)."""
+    if k == 0:
+        return img
+    u = ((1 - img) / 2).clamp(0, 1)
+    return 1 - 2 * u / (k + 1 - k * u)
 
 
 def normals_to_image(normal: torch.Tensor) -> torch.Tensor:

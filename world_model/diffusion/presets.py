@@ -28,12 +28,19 @@ class Preset:
     train: TrainConfig
     codec: dict                     # codec.make_codec's description; a VAE's folder comes from --vae
 
-    def training_codec(self, vae: str | None = None):
+    def training_codec(self, vae: str | None = None, overrides: dict | None = None):
         """The codec a run of this preset trains with: the VAE in `vae` when given, else the
-        preset's own (a VAE preset then asks for --vae)."""
+        preset's own (a VAE preset then asks for --vae) with a run's `overrides` (TrainConfig.codec:
+        a pixel-unshuffle codec's factor and depth_curve)."""
         from .codec import make_codec
 
         desc = {"name": "cogvideox_vae", "folder": vae} if vae else self.codec
+        if overrides:
+            unknown = set(overrides) - {"factor", "depth_curve"}
+            if desc["name"] != "pixel_unshuffle" or unknown:
+                raise InputError(f"codec overrides {sorted(overrides)}: only a pixel-unshuffle codec's factor "
+                                 f"and depth_curve can be changed (this run's codec: {desc['name']})")
+            desc = {**desc, **overrides}
         if desc["name"] == "cogvideox_vae" and not desc.get("folder"):
             raise InputError(f"the {self.train.preset} preset trains on CogVideoX VAE latents: give --vae DIR "
                              "(a local AutoencoderKLCogVideoX folder, e.g. CogVideoX-5b-I2V/vae)")

@@ -82,11 +82,13 @@ class TrainSection(Strict):
     vae: FolderPath | None = None
     t5: FolderPath | None = None
     model: dict[Literal[tuple(ModelSection.model_fields)], int | bool | None] = Field(default_factory=dict)
+    codec: dict[Literal["factor", "depth_curve"], int | float] = Field(default_factory=dict)
 
 
 class PixelUnshuffleCodec(Strict):
     name: Literal["pixel_unshuffle"]
     factor: int = Field(2, ge=1, le=8)
+    depth_curve: float = Finite(0.0, ge=0, le=1000)
 
 
 class VAECodec(Strict):

@@ -55,8 +55,9 @@ class NonFiniteError(InputError):
 
 def run_identity(cfg: TrainConfig) -> dict:
     """The configuration a resumed run must match (how it is parallelised does not change it)."""
-    # keyframes=False is left out: runs from before the option resume as they were
-    return {k: v for k, v in asdict(cfg).items() if k != "parallel" and not (k == "keyframes" and not v)}
+    # keyframes=False and no codec overrides are left out: runs from before the options resume as they were
+    return {k: v for k, v in asdict(cfg).items()
+            if k != "parallel" and not (k in ("keyframes", "codec") and not v)}
 
 
 class Trainer:
@@ -66,7 +67,7 @@ class Trainer:
         _check_config(cfg)
         self.rank, self.world = D.init_distributed()
         self.device = _device(device, self.world)
-        self.codec = presets.get(cfg.preset).training_codec(cfg.vae)
+        self.codec = presets.get(cfg.preset).training_codec(cfg.vae, cfg.codec)
         mcfg = presets.model_config(cfg.preset, **cfg.model)
         if mcfg.latent_channels != self.codec.channels:
             raise InputError(f"preset {cfg.preset!r} has {mcfg.latent_channels} latent channels, the codec "

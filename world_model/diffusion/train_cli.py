@@ -47,7 +47,35 @@ def add_arguments(p) -> None:
                    "torchrun), cpu, cuda, cuda:1 (not part of the run's identity: resume anywhere)")
     p.add_argument("--parallel", choices=PARALLEL, help="under torchrun: ddp (default) or fsdp (sharded "
                    "weights, gradients and optimizer state; the paper preset's default)")
+    p.add_argument("--codec-factor", type=int, metavar="F", help="pixel-unshuffle factor of the latents "
+                   "(default: the preset's; the model's latent channels and grid follow)")
+    p.add_argument("--patch", type=int, help="the transformer's patch side in latents (default: the preset's)")
+    p.add_argument("--depth-curve", type=float, metavar="K", help="bend depth before the latents: 0 linear "
+                   "(released), 9 inverse depth for a 10x depth range (codec.py; default: the preset's)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _codec_overrides(cfg, args) -> dict:
+    """TrainConfig.codec and .model from --codec-factor, --patch and --depth-curve."""
+    codec, model = {}, {}
+    if args.codec_factor is not None:
+        F = args.codec_factor
+        if F < 1 or cfg.height % F or cfg.width % F:
+            raise InputError(f"--codec-factor {F}: must be >= 1 and divide the preset's {cfg.height}x{cfg.width}")
+        codec["factor"] = F
+        model.update(latent_channels=3 * F * F, sample_height=cfg.height // F, sample_width=cfg.width // F)
+    if args.depth_curve is not None:
+        if not 0 <= args.depth_curve <= 1000:
+            raise InputError(f"--depth-curve must be in [0, 1000], got {args.depth_curve}")
+        codec["depth_curve"] = args.depth_curve
+    if args.patch is not None:
+        if args.patch < 1:
+            raise InputError(f"--patch must be at least 1, got {args.patch}")
+        model["patch"] = args.patch
+    out = {"codec": {**cfg.codec, **codec}} if codec else {}
+    if model:
+        out["model"] = {**cfg.model, **model}
+    return out
 
 
 def run(args) -> int:
@@ -66,6 +94,7 @@ def run(args) -> int:
         overrides.update(keyframes=True, frames=check_keyframe_count(args.keyframes))
         if args.sizes:
             raise InputError("--sizes with --keyframes: keyframe clips take the preset's size and N frames")
+    overrides.update(_codec_overrides(cfg, args))
     if overrides.get("batch_size", 1) < 1:
         raise InputError(f"--batch-size must be at least 1, got {args.batch_size}")
     data = args.data[0] if len(args.data) == 1 else args.data

@@ -31,4 +31,5 @@ class TrainConfig:
     vae: str | None = None          # a local AutoencoderKLCogVideoX folder (full-size presets)
     t5: str | None = None           # a local T5 encoder folder (the paper preset's text)
     model: dict = field(default_factory=dict)   # ModelConfig overrides (tests: smaller still)
+    codec: dict = field(default_factory=dict)   # pixel-unshuffle codec overrides: factor, depth_curve
 

@@ -58,3 +58,33 @@ def test_normals_to_opengl_axes_and_back():
 def test_rgb_round_trip():
     rgb = torch.arange(0, 256, dtype=torch.uint8).view(1, 1, 1, 16, 16).expand(1, 1, 3, 16, 16)
     assert torch.equal(image_to_rgb(rgb_to_image(rgb)), rgb)
+
+
+def test_depth_curve_by_hand_and_inverse():
+    from world_model.diffusion.modality_images import curve_depth_image, uncurve_depth_image
+
+    img = torch.tensor([1.0, 0.5, -1.0])          # relative depth 0, 0.25, 1 (near = 1)
+    # k = 9, r = 0.25: u = 10 * 0.25 / (1 + 2.25) = 10 / 13, image 1 - 20 / 13 = -7 / 13
+    assert curve_depth_image(img, 9).tolist() == pytest.approx([1.0, -7 / 13, -1.0])
+    assert torch.allclose(uncurve_depth_image(curve_depth_image(img, 9), 9), img, atol=1e-6)
+    assert torch.equal(curve_depth_image(img, 0), img) and torch.equal(uncurve_depth_image(img, 0), img)
+    # inverse depth of a 1 m .. 10 m clip: 4 m is r = 1/3, its disparity 0.25 is u = (1 - 0.25) / 0.9
+    four = 1 - 2 / 3
+    assert float((1 - curve_depth_image(torch.tensor(four), 9)) / 2) == pytest.approx(0.75 / 0.9)
+    assert uncurve_depth_image(torch.tensor([1.5, -3.0]), 9).tolist() == [1.0, -1.0]   # clamped
+
+
+def test_a_curved_codec_describes_itself_and_round_trips_through_batches():
+    from world_model.diffusion import batches
+    from world_model.diffusion.codec import make_codec
+
+    assert PixelUnshuffle(2).describe() == {"name": "pixel_unshuffle", "factor": 2}   # older runs' form
+    curved = make_codec({"name": "pixel_unshuffle", "factor": 2, "depth_curve": 9})
+    assert curved.describe() == {"name": "pixel_unshuffle", "factor": 2, "depth_curve": 9.0}
+    imgs = torch.rand(1, 3, 9, 4, 4) * 2 - 1
+    z, z_linear = batches.encode(curved, imgs), batches.encode(PixelUnshuffle(2), imgs)
+    assert torch.equal(z[:, :, :12], z_linear[:, :, :12]) and torch.equal(z[:, :, 24:], z_linear[:, :, 24:])
+    assert not torch.allclose(z[:, :, 12:24], z_linear[:, :, 12:24])              # only depth is bent
+    assert torch.allclose(batches.decode(curved, z), imgs, atol=1e-5)
+    with pytest.raises(InputError, match="depth_curve"):
+        PixelUnshuffle(2, -1.0)

@@ -246,3 +246,20 @@ def test_bf16_autocast_and_gradient_checkpointing_train_close_to_fp32(built_data
     assert [r["loss"] for r in bf16] == pytest.approx([r["loss"] for r in fp32], rel=0.05)
     with pytest.raises(InputError, match="precision"):
         train(str(built_dataset), tmp_path / "c", replace(CFG, precision="fp8"), max_steps=1, progress=False)
+
+
+def test_train_cli_codec_options_reach_the_run_and_its_pipeline(built_dataset, tmp_path, capsys):
+    from world_model.cli import main
+    from world_model.diffusion.runs import load_pipeline
+
+    out = tmp_path / "x4"
+    args = ["train", str(built_dataset), "--out", str(out), "--max-steps", "1", "--quiet"]
+    assert main(args + ["--codec-factor", "4", "--patch", "1", "--depth-curve", "9"]) == 0
+    pipe = load_pipeline(out)
+    assert pipe.codec.describe() == {"name": "pixel_unshuffle", "factor": 4, "depth_curve": 9.0}
+    assert pipe.model.cfg.latent_channels == 48 and pipe.model.cfg.patch == 1
+    assert pipe.model.cfg.sample_height == 8                  # the preset's 32 px / 4
+    assert main(args[:3] + [str(tmp_path / "bad")] + args[4:] + ["--codec-factor", "3"]) == 2
+    assert "--codec-factor 3" in capsys.readouterr().err
+    assert main(args[:3] + [str(tmp_path / "bad")] + args[4:] + ["--depth-curve", "-1"]) == 2
+    assert "--depth-curve" in capsys.readouterr().err
