@@ -5,6 +5,7 @@ problems, 2 bad usage or bad input.
 
     world-model reconstruct DATASET_OR_TAR --out DIR ...   (world_model/reconstruct/run.py)
     world-model train DATA --preset tiny --out RUN --max-steps N [--resume]   (diffusion/train.py)
+    world-model train-codec DATA --out DIR --max-steps N      (diffusion/small_vae_train.py)
     world-model generate --image PNG --instruction TEXT --run RUN --out DIR    (diffusion/generate.py)
     world-model sample RUN DATA --out DIR [--keys K ...] [--seeds S ...]     (diffusion/sample_clips.py)
     world-model evaluate RUN DATA --table 2 --json OUT [--report DIR]        (eval/run.py)
@@ -24,6 +25,7 @@ VERBS = {
     "reconstruct": ("world_model.reconstruct.run",
                     "refine depth and build 4D point clouds from RGB-DN clips"),
     "train": ("world_model.diffusion.train_cli", "train the RGB-DN video diffusion world model on shards"),
+    "train-codec": ("world_model.diffusion.small_vae_train", "train a small VAE codec for the CPU presets"),
     "generate": ("world_model.diffusion.generate", "an RGB-DN video from a first frame and an instruction"),
     "sample": ("world_model.diffusion.sample_clips", "predicted futures of dataset clips, as a dataset"),
     "evaluate": ("world_model.eval.run", "the paper's Table 2 on held-out clips, with baselines"),

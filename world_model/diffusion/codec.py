@@ -9,6 +9,9 @@ Its `depth_curve` k (0: linear, as released) bends the depth image before the la
 10x its near end), so that a prediction between two surfaces lands near the nearer one; decoding
 bends it back, so everything after the codec sees the released linear depth image.
 
+`SmallVAE` (small_vae.py): a small AutoencoderKL trained here (`world-model train-codec`), the CPU
+presets' alternative to pixel unshuffle, loaded from its folder.
+
 `CogVideoXVAE`: diffusers' AutoencoderKLCogVideoX from a local folder (frozen) for the full-size
 presets: 8x spatial, 4x temporal compression, 16 latent channels. It round-trips only 8k+1 frames
 (9, 17, ..., 49); other counts are refused, not silently padded.
@@ -99,6 +102,14 @@ def make_codec(desc: dict):
     """A codec from its description (a run's checkpoint config)."""
     if desc.get("name") == "cogvideox_vae":
         return CogVideoXVAE(desc["folder"])
+    if desc.get("name") == "small_vae":
+        from .small_vae import SmallVAE
+
+        codec = SmallVAE(desc["folder"])
+        if "factor" in desc and int(desc["factor"]) != codec.factor:
+            raise InputError(f"{desc['folder']}: the small VAE compresses {codec.factor}x, the run says "
+                             f"{desc['factor']}x")
+        return codec
     if desc.get("name") == "pixel_unshuffle":
         return PixelUnshuffle(int(desc.get("factor", 2)), float(desc.get("depth_curve", 0.0)))
     raise InputError(f"unknown codec {desc!r}")

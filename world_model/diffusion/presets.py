@@ -35,6 +35,11 @@ class Preset:
         from .codec import make_codec
 
         desc = {"name": "cogvideox_vae", "folder": vae} if vae else self.codec
+        if overrides and overrides.get("name") == "small_vae":
+            if set(overrides) != {"name", "folder"} or self.codec["name"] != "pixel_unshuffle":
+                raise InputError(f"codec {sorted(overrides)}: a small VAE takes its folder alone, in place "
+                                 f"of a pixel-unshuffle codec (this preset's: {self.codec['name']})")
+            return make_codec(overrides)
         if overrides:
             unknown = set(overrides) - {"factor", "depth_curve"}
             if desc["name"] != "pixel_unshuffle" or unknown:

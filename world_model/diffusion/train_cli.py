@@ -49,6 +49,8 @@ def add_arguments(p) -> None:
                    "weights, gradients and optimizer state; the paper preset's default)")
     p.add_argument("--codec-factor", type=int, metavar="F", help="pixel-unshuffle factor of the latents "
                    "(default: the preset's; the model's latent channels and grid follow)")
+    p.add_argument("--codec-folder", type=Path, metavar="DIR", help="a small VAE from `world-model train-codec` "
+                   "in place of the preset's pixel unshuffle (the model's latent channels and grid follow)")
     p.add_argument("--patch", type=int, help="the transformer's patch side in latents (default: the preset's)")
     p.add_argument("--depth-curve", type=float, metavar="K", help="bend depth before the latents: 0 linear "
                    "(released), 9 inverse depth for a 10x depth range (codec.py; default: the preset's)")
@@ -58,6 +60,16 @@ def add_arguments(p) -> None:
 def _codec_overrides(cfg, args) -> dict:
     """TrainConfig.codec and .model from --codec-factor, --patch and --depth-curve."""
     codec, model = {}, {}
+    if args.codec_folder is not None:
+        if args.codec_factor is not None or args.depth_curve is not None:
+            raise InputError("--codec-folder replaces the pixel-unshuffle codec: no --codec-factor or --depth-curve")
+        from .small_vae import SmallVAE
+
+        vae = SmallVAE(args.codec_folder)
+        vae.check(cfg.frames, cfg.height, cfg.width)
+        codec = {"name": "small_vae", "folder": str(args.codec_folder.resolve())}
+        model.update(latent_channels=vae.channels, sample_height=cfg.height // vae.factor,
+                     sample_width=cfg.width // vae.factor)
     if args.codec_factor is not None:
         F = args.codec_factor
         if F < 1 or cfg.height % F or cfg.width % F:
@@ -72,7 +84,7 @@ def _codec_overrides(cfg, args) -> dict:
         if args.patch < 1:
             raise InputError(f"--patch must be at least 1, got {args.patch}")
         model["patch"] = args.patch
-    out = {"codec": {**cfg.codec, **codec}} if codec else {}
+    out = {"codec": codec if "name" in codec else {**cfg.codec, **codec}} if codec else {}
     if model:
         out["model"] = {**cfg.model, **model}
     return out
