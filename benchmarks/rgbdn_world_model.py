@@ -52,7 +52,6 @@ import numpy as np
 import torch
 
 from dataengine.errors import DataEngineError, InputError
-from world_model.diffusion import batches as B
 from world_model.diffusion import moving_pixels as E
 from world_model.diffusion.runs import load_pipeline
 from world_model.diffusion.model import RGBDNTransformer, get_preset
@@ -423,19 +422,6 @@ def print_perturbed(per: dict) -> None:
 
 
 # -- the loader keeps the model fed (--feed) -----------------------------------------------------
-def _loader_batches(trainer: Trainer, workers: int):
-    """Training batches as Trainer.batches makes them, through a DataLoader with `workers` workers."""
-    from torch.utils.data import DataLoader
-
-    ds, epoch = trainer.dataset(), 0
-    while True:
-        ds.set_epoch(epoch)
-        loader = DataLoader(ds, batch_size=None, num_workers=workers,
-                            multiprocessing_context="forkserver" if workers else None)
-        yield from B.bucket_batches(loader, trainer.cfg.batch_size, trainer.cfg.modalities)
-        epoch += 1
-
-
 class ForwardClock:
     """Seconds spent inside a module's forward (hooks around it), summed over calls."""
 
@@ -467,8 +453,8 @@ def feed_rate(data: str, cfg: TrainConfig, workers: int, steps: int, tmp: Path) 
     model's step alone in the same steps, on the same batches: its forward (timed by hooks) and
     Trainer.update (backward, clipping, AdamW, EMA); and where the rest goes per step (waiting for
     the loader, the text encoder, other batch preparation). One warm-up step first (workers start)."""
-    trainer = Trainer(data, tmp / f"feed_{workers}", cfg, device="cpu")
-    it = _loader_batches(trainer, workers)
+    trainer = Trainer(data, tmp / f"feed_{workers}", dataclasses.replace(cfg, workers=workers), device="cpu")
+    it = trainer.batches()               # world-model train's own loader, with --workers `workers`
     loss, _, _ = trainer.loss(next(it))
     trainer.update(loss)
     clock, trainer.text = ForwardClock(trainer.model), TimedCall(trainer.text)
@@ -540,8 +526,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--perturb-episodes", type=int, default=13, help="new scenes per perturbed factor")
     ap.add_argument("--perturb-data", type=Path, help="where the perturbed sets are built (kept)")
     ap.add_argument("--feed", action="store_true", help="training throughput: end to end against the step alone")
-    ap.add_argument("--workers", type=int, nargs="+", default=[0, 2],
-                    help="DataLoader workers for --feed (0: world-model train's; 2: docs/loader.md's)")
+    ap.add_argument("--workers", type=int, nargs="+", default=[0, 1],
+                    help="DataLoader workers for --feed (1: world-model train's default; 0: none)")
     ap.add_argument("--feed-steps", type=int, default=20)
     ap.add_argument("--threads", type=int, help="torch intra-op threads (default: torch's; 1 suits `tiny` on a "
                     "shared 2-core machine, docs/design/cpu_presets.md)")

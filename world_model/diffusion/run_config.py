@@ -77,6 +77,7 @@ class TrainSection(Strict):
     precision: Literal["fp32", "bf16"] = "fp32"
     grad_checkpointing: bool = False
     parallel: Literal["ddp", "fsdp"] = "ddp"
+    workers: int = Field(0, ge=0, le=64)
     checkpoint_every: int = Field(100, ge=1)
     seed: int = Field(0, ge=0, lt=2**63)
     vae: FolderPath | None = None

@@ -57,7 +57,7 @@ def run_identity(cfg: TrainConfig) -> dict:
     """The configuration a resumed run must match (how it is parallelised does not change it)."""
     # keyframes=False and no codec overrides are left out: runs from before the options resume as they were
     return {k: v for k, v in asdict(cfg).items()
-            if k != "parallel" and not (k in ("keyframes", "codec") and not v)}
+            if k not in ("parallel", "workers") and not (k in ("keyframes", "codec") and not v)}
 
 
 class Trainer:
@@ -117,7 +117,10 @@ class Trainer:
         ds = self.dataset()
         while True:
             ds.set_epoch(self.epoch)
-            loader = DataLoader(ds, batch_size=None)
+            # workers decode on other cores; the loader partitions by worker, so one worker reads
+            # exactly what the training process would (the same batches, the same run)
+            loader = DataLoader(ds, batch_size=None, num_workers=self.cfg.workers,
+                                multiprocessing_context="forkserver" if self.cfg.workers else None)
             for i, batch in enumerate(batches.bucket_batches(loader, self.cfg.batch_size, self.cfg.modalities)):
                 if i < self.batch_in_epoch:
                     continue            # resuming mid-epoch: these were trained on already

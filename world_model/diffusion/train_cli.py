@@ -54,6 +54,9 @@ def add_arguments(p) -> None:
     p.add_argument("--patch", type=int, help="the transformer's patch side in latents (default: the preset's)")
     p.add_argument("--depth-curve", type=float, metavar="K", help="bend depth before the latents: 0 linear "
                    "(released), 9 inverse depth for a 10x depth range (codec.py; default: the preset's)")
+    p.add_argument("--workers", type=int, default=1, help="DataLoader worker processes decoding clips "
+                   "beside the training process (default 1: measured to keep `tiny` fed on 2 cores; "
+                   "not part of the run's identity)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -107,6 +110,9 @@ def run(args) -> int:
         if args.sizes:
             raise InputError("--sizes with --keyframes: keyframe clips take the preset's size and N frames")
     overrides.update(_codec_overrides(cfg, args))
+    if not 0 <= args.workers <= 64:
+        raise InputError(f"--workers must be in 0..64, got {args.workers}")
+    overrides["workers"] = args.workers
     if overrides.get("batch_size", 1) < 1:
         raise InputError(f"--batch-size must be at least 1, got {args.batch_size}")
     data = args.data[0] if len(args.data) == 1 else args.data

@@ -26,6 +26,7 @@ class TrainConfig:
     precision: str = "fp32"         # "bf16": the forward under bf16 autocast (weights and optimizer fp32)
     grad_checkpointing: bool = False   # recompute the transformer blocks' activations in backward
     parallel: str = "ddp"           # under torchrun: "ddp" or "fsdp" (not part of the run's identity)
+    workers: int = 0                # DataLoader worker processes (not part of the run's identity)
     checkpoint_every: int = 100
     seed: int = 0
     vae: str | None = None          # a local AutoencoderKLCogVideoX folder (full-size presets)

@@ -263,3 +263,12 @@ def test_train_cli_codec_options_reach_the_run_and_its_pipeline(built_dataset, t
     assert "--codec-factor 3" in capsys.readouterr().err
     assert main(args[:3] + [str(tmp_path / "bad")] + args[4:] + ["--depth-curve", "-1"]) == 2
     assert "--depth-curve" in capsys.readouterr().err
+
+
+def test_a_loader_worker_feeds_the_same_batches_and_resumes_the_same_run(built_dataset, tmp_path):
+    from dataclasses import replace
+
+    alone = train(str(built_dataset), tmp_path / "a", CFG, max_steps=3, progress=False)
+    fed = train(str(built_dataset), tmp_path / "b", replace(CFG, workers=1), max_steps=2, progress=False)
+    fed += train(str(built_dataset), tmp_path / "b", CFG, max_steps=3, resume=True, progress=False)
+    assert [r["loss"] for r in fed] == [r["loss"] for r in alone]    # workers are not the run's identity
