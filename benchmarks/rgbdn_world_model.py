@@ -518,7 +518,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--scaling", action="store_true", help="train on growing shares of the data (--shares)")
     ap.add_argument("--shares", type=int, nargs="+", default=list(DEFAULT_SHARES),
                     help="training episodes per share (default: 1x, 8x, 50x the quickstart's 12)")
-    ap.add_argument("--runs", type=Path, help="keep each share's run folder here (run_<episodes>; default: "
+    ap.add_argument("--runs", type=Path, help="keep the run folder here (<preset>; --scaling: run_<episodes>; default: "
                     "a temporary folder, removed)")
     ap.add_argument("--plot", type=Path, help="the scaling plot (default: beside --json, .png)")
     ap.add_argument("--perturb", nargs="*", choices=sorted(FACTORS), metavar="FACTOR",
@@ -616,9 +616,11 @@ def run_default(args) -> dict:
                                for w in args.workers]
             print_feed(out["feed"], cfg)
         return out
+    if args.runs and (args.runs / cfg.preset).exists():
+        raise InputError(f"--runs: {args.runs / cfg.preset} already exists: give a new folder")
     data = ensure_data(args.data, args.recipe)
     with tempfile.TemporaryDirectory() as tmp:
-        run = Path(tmp) / cfg.preset
+        run = (args.runs or Path(tmp)) / cfg.preset
         trained = train_for_budget(data, run, cfg, args.minutes, args.max_steps)
         results = [evaluate(run, data, split, args.clips, steps, guidance)
                    for split in ("train", "val") for steps in args.sample_steps]
