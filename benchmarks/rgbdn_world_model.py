@@ -345,7 +345,7 @@ def plot_scaling(rows: list[dict], path: Path) -> None:
     atomic_write_bytes(path, buf.tobytes())
 
 
-def _panel(img, xs, series, title, ticks, pad) -> None:
+def _panel(img, xs, series, title, ticks, pad, xlabel: str = "training episodes") -> None:
     import cv2
 
     H, W = img.shape[:2]
@@ -363,7 +363,7 @@ def _panel(img, xs, series, title, ticks, pad) -> None:
         cv2.putText(img, f"{y:.4g}", (2, to_px(x0, y)[1] + 4), font, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
     for x, t in zip(xs, ticks):
         cv2.putText(img, str(t), (to_px(x, lo)[0] - 10, H - pad + 18), font, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, "training episodes", (W // 2 - 55, H - 12), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, xlabel, (W // 2 - 55, H - 12), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
     for k, (who, colour) in enumerate((("copy_first_frame", (150, 150, 150)), ("model", (200, 80, 0)))):
         cv2.putText(img, who.replace("_", " "), (W - pad - 120, pad + 15 + 14 * k), font, 0.35, colour, 1,
                     cv2.LINE_AA)
