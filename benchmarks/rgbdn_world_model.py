@@ -52,6 +52,7 @@ import numpy as np
 import torch
 
 from dataengine.errors import DataEngineError, InputError
+from world_model.common.curve_plot import curve_panel
 from world_model.diffusion import moving_pixels as E
 from world_model.diffusion.runs import load_pipeline
 from world_model.diffusion.model import RGBDNTransformer, get_preset
@@ -340,38 +341,9 @@ def plot_scaling(rows: list[dict], path: Path) -> None:
     for k, (metric, title) in enumerate(panels):
         series = {who: np.array([r["quality"]["heldout"][who][metric] for r in rows], float)
                   for who in ("model", "copy_first_frame")}
-        _panel(img[:, k * W:(k + 1) * W], xs, series, title, [r["train_episodes"] for r in rows], pad)
+        curve_panel(img[:, k * W:(k + 1) * W], xs, series, title, [r["train_episodes"] for r in rows], pad)
     ok, buf = cv2.imencode(".png", img)
     atomic_write_bytes(path, buf.tobytes())
-
-
-def _panel(img, xs, series, title, ticks, pad, xlabel: str = "training episodes") -> None:
-    import cv2
-
-    H, W = img.shape[:2]
-    vals = np.concatenate([v[np.isfinite(v)] for v in series.values()] + [np.zeros(0)])
-    lo, hi = (float(vals.min()), float(vals.max())) if len(vals) else (0.0, 1.0)
-    lo, hi = (lo - 0.5, hi + 0.5) if hi - lo < 1e-9 else (lo - 0.08 * (hi - lo), hi + 0.08 * (hi - lo))
-    x0, x1 = (float(xs.min()), float(xs.max())) if len(xs) else (0.0, 1.0)
-    x1 = x1 if x1 > x0 else x0 + 1
-    to_px = lambda x, y: (int(pad + (x - x0) / (x1 - x0) * (W - 2 * pad)),  # noqa: E731
-                          int(H - pad - (y - lo) / (hi - lo) * (H - 2 * pad)))
-    font = cv2.FONT_HERSHEY_SIMPLEX
-    cv2.rectangle(img, (pad, pad), (W - pad, H - pad), (0, 0, 0), 1)
-    cv2.putText(img, title, (pad - 30, pad - 20), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    for y in (lo, hi):
-        cv2.putText(img, f"{y:.4g}", (2, to_px(x0, y)[1] + 4), font, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
-    for x, t in zip(xs, ticks):
-        cv2.putText(img, str(t), (to_px(x, lo)[0] - 10, H - pad + 18), font, 0.35, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, xlabel, (W // 2 - 55, H - 12), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-    for k, (who, colour) in enumerate((("copy_first_frame", (150, 150, 150)), ("model", (200, 80, 0)))):
-        cv2.putText(img, who.replace("_", " "), (W - pad - 120, pad + 15 + 14 * k), font, 0.35, colour, 1,
-                    cv2.LINE_AA)
-        pts = [to_px(x, y) for x, y in zip(xs, series[who]) if np.isfinite(y)]
-        for a, b in zip(pts, pts[1:]):
-            cv2.line(img, a, b, colour, 2, cv2.LINE_AA)
-        for q in pts:
-            cv2.circle(img, q, 4, colour, -1, cv2.LINE_AA)
 
 
 # -- perturbed held-out scenes (--perturb) -------------------------------------------------------

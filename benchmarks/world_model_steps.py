@@ -100,12 +100,10 @@ def extrapolate(rows: list[dict]) -> dict:
 
 
 def plot(rows: list[dict], path: Path) -> None:
-    sys.path.insert(0, str(Path(__file__).parent))
     import cv2
 
-    from rgbdn_world_model import _panel
-
     from dataengine.shards import atomic_write_bytes
+    from world_model.common.curve_plot import curve_panel
 
     W, H, pad = 380, 300, 55
     img = np.full((H, 4 * W, 3), 255, np.uint8)
@@ -113,7 +111,7 @@ def plot(rows: list[dict], path: Path) -> None:
     for k, (metric, title) in enumerate((("psnr", "PSNR dB moving px"), ("abs_rel", "AbsRel moving px"),
                                          ("normal_deg", "normal deg moving px"), ("ssim", "SSIM whole frames"))):
         series = {who: np.array([r[who][metric] for r in rows], float) for who in ("model", "copy_first_frame")}
-        _panel(img[:, k * W:(k + 1) * W], xs, series, title, [r["step"] for r in rows], pad, "training steps")
+        curve_panel(img[:, k * W:(k + 1) * W], xs, series, title, [r["step"] for r in rows], pad, "training steps")
     ok, buf = cv2.imencode(".png", img)
     atomic_write_bytes(path, buf.tobytes())
 
