@@ -28,6 +28,7 @@ from pathlib import Path
 import torch
 
 from world_model.diffusion import batches
+from world_model.diffusion.cpu_bf16 import step_context
 from world_model.diffusion.model import RGBDNTransformer, get_preset
 from world_model.diffusion.sample import Guidance, sample
 from world_model.diffusion.schedule import Schedule
@@ -75,11 +76,12 @@ def train_steps(model, cfg, latents, args, device) -> dict:
         cond = torch.zeros_like(z)
         cond[:, :1] = z[:, :1]
         t0 = synced(device)
-        with torch.autocast(device.type, dtype=torch.bfloat16):
-            pred = model(batches.model_input(schedule.noisy(sched, z, noise, t), cond), text, t)
-        loss = (pred.float() - schedule.target(sched, z, noise, t).float()).square().mean()
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
+        with step_context(device, "bf16"):     # CPU: without oneDNN (cpu_bf16.py)
+            with torch.autocast(device.type, dtype=torch.bfloat16):
+                pred = model(batches.model_input(schedule.noisy(sched, z, noise, t), cond), text, t)
+            loss = (pred.float() - schedule.target(sched, z, noise, t).float()).square().mean()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
         seconds.append(synced(device) - t0)

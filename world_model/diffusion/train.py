@@ -31,6 +31,7 @@ from dataengine.api import InputError, RunLock, atomic_write_bytes, save_checkpo
 from . import batches
 from . import distributed as D
 from . import presets
+from .cpu_bf16 import step_context
 from .curves import Curves
 from .keyframes import KeyframeClips, check_keyframe_count
 from .model import RGBDNTransformer
@@ -148,7 +149,8 @@ class Trainer:
         target = self.schedule.target(self.sched, x0, noise, t)
         s, dev = self._slice(B), self.device
         text = (self.text(b.prompts[s]) * (1 - drop[s])).to(dev)
-        with torch.autocast(dev.type, dtype=torch.bfloat16, enabled=self.cfg.precision == "bf16"):
+        with torch.autocast(dev.type, dtype=torch.bfloat16, enabled=self.cfg.precision == "bf16"), \
+                step_context(dev, self.cfg.precision):
             pred = self.net(batches.model_input(x_t[s], b.cond[s]).to(dev), text, t[s].to(dev))
         per = (pred.float() - target[s].to(dev)).square().unflatten(2, (3, -1)).mean(dim=(1, 3, 4, 5))  # [b, 3]
         mask = b.mask.to(dev)
@@ -169,7 +171,8 @@ class Trainer:
         for g in self.opt.param_groups:
             g["lr"] = lr
         self.opt.zero_grad(set_to_none=True)
-        loss.backward()
+        with step_context(self.device, self.cfg.precision):
+            loss.backward()
         norm = torch.nn.utils.clip_grad_norm_(self.model.parameters(), self.cfg.grad_clip)
         norm = norm.full_tensor() if D.is_sharded(self.model) else norm
         if not torch.isfinite(norm):     # one step with it would make every weight NaN
