@@ -61,6 +61,21 @@ def run_identity(cfg: TrainConfig) -> dict:
             if k not in ("parallel", "workers") and not (k in ("keyframes", "codec") and not v)}
 
 
+class ClipBatches(torch.utils.data.IterableDataset):
+    """A clip dataset's clips as training batches (batches.bucket_batches), made where the clips are
+    decoded: from a DataLoader worker one collated batch crosses to the training process, not each
+    clip's dozen tensors (each a shared-memory handle: 8 ms a clip, measured)."""
+
+    def __init__(self, clips, batch_size: int, modalities):
+        self.clips, self.batch_size, self.modalities = clips, batch_size, modalities
+
+    def set_epoch(self, epoch: int) -> None:
+        self.clips.set_epoch(epoch)
+
+    def __iter__(self):
+        return batches.bucket_batches(iter(self.clips), self.batch_size, self.modalities)
+
+
 class Trainer:
     def __init__(self, data, out: Path, cfg: TrainConfig, weights=None, sizes=None, device: str = "auto"):
         self.data, self.out, self.cfg = data, Path(out), cfg
@@ -115,14 +130,14 @@ class Trainer:
         """Collated batches (of one clip shape) forever, resuming at the saved position."""
         from torch.utils.data import DataLoader
 
-        ds = self.dataset()
+        ds = ClipBatches(self.dataset(), self.cfg.batch_size, self.cfg.modalities)
         while True:
             ds.set_epoch(self.epoch)
-            # workers decode on other cores; the loader partitions by worker, so one worker reads
-            # exactly what the training process would (the same batches, the same run)
-            loader = DataLoader(ds, batch_size=None, num_workers=self.cfg.workers,
-                                multiprocessing_context="forkserver" if self.cfg.workers else None)
-            for i, batch in enumerate(batches.bucket_batches(loader, self.cfg.batch_size, self.cfg.modalities)):
+            # workers decode (and batch) on other cores; the loader partitions by worker, so one
+            # worker reads exactly what the training process would (the same batches, the same run)
+            n = self.cfg.workers
+            loader = DataLoader(ds, batch_size=None, num_workers=n, multiprocessing_context="forkserver" if n else None)
+            for i, batch in enumerate(loader):
                 if i < self.batch_in_epoch:
                     continue            # resuming mid-epoch: these were trained on already
                 self.batch_in_epoch = i + 1
