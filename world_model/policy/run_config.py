@@ -36,6 +36,14 @@ class CodecSection(Strict):
     yaw_ranges: dict[SafeName, tuple[float, float]] | None = None
 
 
+class PredictedFuturesSection(Strict):
+    """Where a run's predicted-future pairs came from (`policy train --predicted-futures WM_RUN`)."""
+    world_model: Annotated[str, Field(max_length=1 << 16)]
+    checkpoint: Annotated[str, Field(max_length=1 << 10)]
+    sample_steps: int = Field(ge=1, le=10**6)
+    pairs: int = Field(ge=0)
+
+
 class TrainSection(Strict):
     steps: int = Field(ge=0, le=10**9)
     batch_size: int = Field(ge=1, le=1 << 20)
@@ -45,6 +53,7 @@ class TrainSection(Strict):
     toggle_lead_frames: int | None = Field(None, ge=0)
     cross_executions: bool = False
     episodes: int = Field(0, ge=0)
+    predicted_futures: PredictedFuturesSection | None = None
 
 
 class PolicyRunConfig(Strict):

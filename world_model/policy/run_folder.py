@@ -31,7 +31,9 @@ def save_run(run: Path, step: int, model: torch.nn.Module, config: dict, history
 
 @dataclass
 class LoadedPolicy:
-    name: str                      # the model's name as tables show it (base.PolicyConfig.display_name)
+    # the model's name as tables show it (base.PolicyConfig.display_name; `/wm-futures` where it was
+    # also trained on a world model's predicted futures: predicted_pairs.py)
+    name: str
     model: PolicyModel
     codec: ActionCodec
     config: dict
@@ -72,7 +74,9 @@ def load_policy(run: Path, embed: InstructionEmbedder | None = None) -> LoadedPo
     model = policy.build()
     model.load_state_dict(opened.tensors["model"])       # names and shapes checked from the header
     model.eval()
-    return LoadedPolicy(policy.display_name(), model, ActionCodec(**opened.config["codec"]), opened.config,
+    trained = opened.typed.train
+    suffix = "/wm-futures" if trained is not None and trained.predicted_futures is not None else ""
+    return LoadedPolicy(policy.display_name() + suffix, model, ActionCodec(**opened.config["codec"]), opened.config,
                         embed or InstructionEmbedder())
 
 

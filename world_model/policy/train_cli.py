@@ -1,7 +1,9 @@
 """`world-model policy train DATA --model pointnet_id|image_bc|image_id --out RUN [--max-steps N]
 [--seed S] [--lead-frames N] [--tasks T ...] [--per-task]`: a policy from the keyframes of a dataset's
 episodes (demos.py), written as RUN/config.json and a safetensors checkpoint (run_folder.py).
-`--tasks` trains on those tasks' episodes only; `--per-task` trains one model per task instead of one
+`--predicted-futures WM_RUN` also trains an inverse dynamics model on the futures a keyframe world model
+predicts for the demos (predicted_pairs.py; its rows are named `.../wm-futures`). `--tasks` trains on
+those tasks' episodes only; `--per-task` trains one model per task instead of one
 shared by all, RUN/<task>/ each (per_task.py: `policy evaluate RUN` acts with the task's own model).
 Each model's own options (`--points`, `--head`, `--no-proprio`, ...) come from its config class,
 and any other field of it is `--set FIELD=VALUE` (config_options.py). The same data, config and
@@ -21,6 +23,7 @@ from .base import PolicyConfig
 from .config_options import add_model_options, model_overrides
 from .demos import load_demos
 from .protocol import REGISTRY, make_policy, policy_config
+from .predicted_pairs import predicted_pairs
 from .run_folder import save_run
 from .text import InstructionEmbedder
 from .training import TrainConfig, cross_pairs, pairs_of, train_model
@@ -58,6 +61,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cross-executions", action="store_true",
                    help="also pair each execution's states with the next keyframes of other executions of the same "
                         "scene (demos built by sources sharing a scene_seed; training.cross_pairs; ID models only)")
+    p.add_argument("--predicted-futures", type=Path, default=None, metavar="WM_RUN",
+                   help="also train on pairs whose future is this keyframe world model's prediction for each demo "
+                        "(planned once from its first frame, as `policy evaluate --world-model` plans; "
+                        "predicted_pairs.py); ID models only")
+    p.add_argument("--wm-steps", type=int, default=20, metavar="N",
+                   help="with --predicted-futures: sampling steps per plan (as `policy evaluate --wm-steps`)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (1: these small models lose far more to thread waits on a busy "
                         "machine than they gain)")
@@ -82,6 +91,8 @@ def _check(args) -> None:
     for name in ("max_steps", "batch_size"):
         if getattr(args, name) < 1:
             raise InputError(f"--{name.replace('_', '-')} must be at least 1, got {getattr(args, name)}")
+    if args.wm_steps < 1:
+        raise InputError(f"--wm-steps must be at least 1, got {args.wm_steps}")
     if _holds_run(args.out) and not args.overwrite:
         raise InputError(f"{args.out}: already holds a run (give --overwrite to replace it)")
     if not Path(args.data).exists() and "://" not in str(args.data):
@@ -103,31 +114,52 @@ def run(args) -> int:
     import torch
 
     torch.set_num_threads(max(1, args.threads))
+    planner = _planner(args, cfg)
     if not args.per_task:
-        train_one(args, cfg, demos, args.out)
+        train_one(args, cfg, demos, args.out, planner)
         return 0
     tasks = sorted({d.task for d in demos})
     for i, task in enumerate(tasks):
         if not args.quiet:
             print(f"[{i + 1}/{len(tasks)}] {task}")
-        train_one(args, cfg, [d for d in demos if d.task == task], args.out / task)
+        train_one(args, cfg, [d for d in demos if d.task == task], args.out / task, planner)
     return 0
 
 
-def train_one(args, cfg: PolicyConfig, demos: list, out: Path) -> None:
-    """One model on `demos`, from `args.seed`, saved as the run folder `out`."""
+def _planner(args, cfg: PolicyConfig):
+    """--predicted-futures as a planner (None without it), checked before any training: a keyframe
+    world model (planner.load_planner's error otherwise) whose modalities the model can act on."""
+    if args.predicted_futures is None:
+        return None
+    if not make_policy(cfg).needs_future:
+        raise InputError(f"--predicted-futures: {args.model} reads no future state (inverse dynamics models only)")
+    from .planner import load_planner
+
+    planner = load_planner(args.predicted_futures, args.wm_steps)
+    if args.model.startswith("pointnet") and not planner.has_depth:
+        raise InputError(f"--predicted-futures {args.predicted_futures}: an RGB-only world model predicts no "
+                         f"depth, and {args.model} acts on point clouds")
+    return planner
+
+
+def train_one(args, cfg: PolicyConfig, demos: list, out: Path, planner=None) -> None:
+    """One model on `demos`, from `args.seed`, saved as the run folder `out`; with `planner`, also
+    on the pairs whose futures it predicts (predicted_pairs.py)."""
     seed_everything(args.seed)
     model = make_policy(cfg)
     pairs = pairs_of(demos, bool(model.needs_future), args.lead_frames, args.toggle_lead_frames)
     if args.cross_executions and model.needs_future:
         pairs += _cross_pairs_or_fail(demos)
+    if planner is not None:
+        pairs += predicted_pairs(demos, planner, args.lead_frames, args.toggle_lead_frames, not args.quiet)
     codec = ActionCodec.fit(np.concatenate([d.actions for d in demos]),     # each keyframe action once
                              half_turn_twins=args.half_turn_twins, tasks=[d.task for d in demos for _ in d.actions])
     tc = TrainConfig(steps=args.max_steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
     if not args.quiet:
-        leads, cross = sum(p.lead for p in pairs), sum(p.cross for p in pairs)
-        print(f"{args.model}: {len(demos)} demonstrations, {len(pairs) - leads - cross} keyframe pairs + {leads} lead "
-              f"pairs + {cross} cross-execution pairs, "
+        leads, cross = sum(p.lead and not p.predicted for p in pairs), sum(p.cross for p in pairs)
+        predicted = sum(p.predicted for p in pairs)
+        print(f"{args.model}: {len(demos)} demonstrations, {len(pairs) - leads - cross - predicted} keyframe pairs + "
+              f"{leads} lead pairs + {cross} cross-execution pairs + {predicted} predicted-future pairs, "
               f"{sum(p.numel() for p in model.parameters()):,} parameters, {tc.steps} steps")
     history = train_model(model, pairs, codec, InstructionEmbedder(), tc, progress=not args.quiet)
     view = next(iter(demos[0].states[0].views.values()))
@@ -137,11 +169,20 @@ def train_one(args, cfg: PolicyConfig, demos: list, out: Path) -> None:
               "train": {"steps": tc.steps, "batch_size": tc.batch_size, "lr": tc.lr, "pairs": len(pairs),
                         "lead_frames": args.lead_frames, "toggle_lead_frames": args.toggle_lead_frames,
                         "cross_executions": bool(args.cross_executions),
-                        "episodes": len(demos)},
+                        "episodes": len(demos), **_predicted_section(planner, pairs)},
               "train_seeds": sorted({int(d.attempt_seed) for d in demos if d.attempt_seed is not None})}
     folder = save_run(out, tc.steps, model, config, history)
     if not args.quiet:
         print(f"loss {history[0]['loss']:.4f} -> {history[-1]['loss']:.4f}; checkpoint {folder}")
+
+
+def _predicted_section(planner, pairs: list) -> dict:
+    """The train section's `predicted_futures` (nothing without a planner: configs stay as before)."""
+    if planner is None:
+        return {}
+    return {"predicted_futures": {"world_model": str(planner.run), "checkpoint": planner.checkpoint,
+                                  "sample_steps": int(planner.steps or planner.schedule.sample_steps),
+                                  "pairs": sum(p.predicted for p in pairs)}}
 
 
 def _cross_pairs_or_fail(demos: list) -> list:

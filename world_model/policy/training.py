@@ -25,6 +25,7 @@ class Pair:
     action: np.ndarray
     lead: bool = False          # from a lead state (demos.Demo.leads), not a keyframe
     cross: bool = False         # the present from another execution of the same scene (cross_pairs)
+    predicted: bool = False     # the future is a world model's prediction (predicted_pairs.py)
 
 
 def pairs_of(demos: list[Demo], with_future: bool = True, lead_frames: int | None = None,
