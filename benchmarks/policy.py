@@ -2,7 +2,8 @@
 
     python benchmarks/policy.py [--tasks ...] [--demos 50] [--episodes 30] [--steps 8000]
         [--per-task-steps 3000] [--ensemble N] [--jobs 2] [--json PATH]
-        [--no-world-model | --wm-train-steps 3000 --wm-frames 13 --wm-sample-steps 20 [--replan]]
+        [--no-world-model | --wm-train-steps 3000 --wm-frames 13 --wm-sample-steps 20 [--replan]
+         [--id-on-predictions]]
 
 Builds `--demos` expert demonstration scenes per task with the PyBullet source, each executed
 `--executions` times (2: two sources sharing a scene_seed, each its own 5 mm of DART noise
@@ -19,7 +20,9 @@ world-model rows (on unless `--no-world-model`) train two keyframe world models 
 as jobs beside the policies (`world-model train DEMOS --keyframes F`, RGB-DN and the RGB-only twin,
 `--wm-preset`, `--wm-train-steps`) and evaluate `4dwm` (RGB-DN keyframes + pointnet_id) and `unipi`
 (RGB-only keyframes + image_id) on the same seeds (`policy evaluate --world-model`, sampling with
-`--wm-sample-steps`; `--replan`: a new plan after every action), with each episode's attribution
+`--wm-sample-steps`; `--replan`: a new plan after every action; `--id-on-predictions`: each of those
+inverse dynamics models also trained on its world model's plans for the demos, rows `.../wm-futures`),
+with each episode's attribution
 (the plan's error against the oracle's keyframes) kept in the JSON. Prints the table next to the
 paper's Table 4 and writes `{"policies": {name: {"tasks": {task: {"success_rate": .., "episodes":
 ..}}}}, "targets": ..., "paper": ..., "config": ...}`, `targets` saying per task whether each 4D ID
@@ -135,6 +138,10 @@ def main(argv=None) -> int:
     ap.add_argument("--wm-sample-steps", type=int, default=20,
                     help="sampling steps per plan (`policy evaluate --wm-steps`)")
     ap.add_argument("--replan", action="store_true", help="world-model rows: a new plan after every action")
+    ap.add_argument("--id-on-predictions", action="store_true",
+                    help="world-model rows: also train each inverse dynamics model a world model drives on that world "
+                         "model's own plans for the demos (`policy train --predicted-futures`, after the world models; "
+                         "rows '4dwm (pointnet_id/wm-futures)', 'unipi (image_id/wm-futures)')")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--work", type=Path, default=None, help="keep demos and runs here (default: a temp folder)")
     ap.add_argument("--json", type=Path, default=None)
@@ -257,6 +264,7 @@ def train_command(args, work: Path, model: str, out: str, tasks: list[str] | Non
 def evaluate_policies(args, work: Path) -> list[str]:
     """`policy evaluate`'s policy arguments: every model's run, then the ensemble of pointnet_id's seeds."""
     runs = [str(work / f"run_{model}") for model in args.models]
+    runs += [str(work / out) for _, out, _ in predicted_future_jobs(args, work)]
     members = [str(work / ("run_pointnet_id" if s == args.seed else f"run_pointnet_id_seed{s}"))
                for s in ensemble_seeds(args)]
     return runs + (["--ensemble", *members] if members else [])
@@ -288,7 +296,25 @@ def train_all(args, data: Path, work: Path, times: dict) -> int:
     print(f"training {', '.join(j[0] for j in jobs)}, {args.jobs} at a time; logs in {work}/train_*.log", flush=True)
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
         codes = list(pool.map(train, jobs))
+    later = [(label, command) for label, _, command in predicted_future_jobs(args, work)]
+    if later and not any(codes):        # they plan with the world models just trained
+        with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+            codes += list(pool.map(train, later))
     return next((rc for rc in codes if rc), 0)
+
+
+def predicted_future_jobs(args, work: Path) -> list[tuple[str, str, list[str]]]:
+    """With --id-on-predictions: (label, run folder, `policy train` command) of each world model's
+    inverse dynamics model trained on its plans for the demos as well (`--predicted-futures`)."""
+    if not args.id_on_predictions:
+        return []
+    jobs = []
+    for name in world_models(args):
+        model = WORLD_MODELS[name][1]
+        out = f"run_{model}_wm_futures"
+        jobs.append((f"{model}_wm_futures", out, train_command(args, work, model, out) + [
+            "--predicted-futures", str(work / name), "--wm-steps", str(args.wm_sample_steps)]))
+    return jobs
 
 
 def evaluate_all(args, runs: list[str], work: Path, tasks: list[str]) -> dict | None:

@@ -42,7 +42,8 @@ def test_training_jobs_split_the_per_task_model(tmp_path):
     b = _bench()
     args = argparse.Namespace(models=["pointnet_id", "pointnet_id_per_task", "image_bc"], tasks=["a", "b", "c"],
                               jobs=2, steps=100, per_task_steps=50, ensemble=3, seed=0, preset="tiny", noise=0.02,
-                              lead_frames=2, executions=1, no_world_model=True)
+                              lead_frames=2, executions=1, no_world_model=True,
+                              id_on_predictions=False)
     jobs = dict(b.train_jobs(args, tmp_path))
     assert set(jobs) == {"pointnet_id", "pointnet_id_per_task_0", "pointnet_id_per_task_1", "image_bc",
                          "pointnet_id_seed1", "pointnet_id_seed2"}
@@ -65,7 +66,7 @@ def test_executions_share_scenes_and_train_the_id_models_across_them(tmp_path):
     assert sorted(s["params"]["noise_seed"] for s in two["sources"]) == [1, 2]
     args = argparse.Namespace(models=["pointnet_id", "image_id", "image_bc"], tasks=["a"], jobs=1, steps=10,
                               per_task_steps=5, ensemble=0, seed=0, preset="tiny", noise=0.02, lead_frames=2,
-                              executions=2, no_world_model=True)
+                              executions=2, no_world_model=True, id_on_predictions=False)
     jobs = dict(b.train_jobs(args, tmp_path))
     assert "--cross-executions" in jobs["pointnet_id"] and "--cross-executions" in jobs["image_id"]
     assert "--cross-executions" not in jobs["image_bc"]

@@ -21,7 +21,8 @@ def _bench():
 def _args(**kw):
     base = dict(models=["pointnet_id", "image_id", "image_bc"], tasks=["a"], jobs=2, steps=10, per_task_steps=5,
                 ensemble=0, seed=4, preset="tiny", noise=0.02, lead_frames=2, executions=1, no_world_model=False,
-                wm_preset="tiny", wm_train_steps=7, wm_frames=9, wm_sample_steps=3, replan=False)
+                wm_preset="tiny", wm_train_steps=7, wm_frames=9, wm_sample_steps=3, replan=False,
+                id_on_predictions=False)
     return argparse.Namespace(**{**base, **kw})
 
 
@@ -40,6 +41,23 @@ def test_keyframe_world_models_are_training_jobs(tmp_path):
     assert b.world_models(_args(models=["pointnet_id", "image_bc"])) == ["wm_rgbdn"]
     assert b.world_model_arguments(_args(no_world_model=True), tmp_path) == []
     assert not {"wm_rgbdn", "wm_rgb"} & set(dict(b.train_jobs(_args(no_world_model=True), tmp_path)))
+
+
+def test_id_on_predictions_trains_after_the_world_models_on_their_plans(tmp_path):
+    b = _bench()
+    assert b.predicted_future_jobs(_args(), tmp_path) == []
+    jobs = b.predicted_future_jobs(_args(id_on_predictions=True), tmp_path)
+    assert [(label, out) for label, out, _ in jobs] == [("pointnet_id_wm_futures", "run_pointnet_id_wm_futures"),
+                                                        ("image_id_wm_futures", "run_image_id_wm_futures")]
+    pn = jobs[0][2]
+    assert pn[pn.index("--predicted-futures") + 1] == str(tmp_path / "wm_rgbdn") and pn[pn.index("--wm-steps") + 1] == "3"
+    assert pn[pn.index("--model") + 1] == "pointnet_id" and pn[pn.index("--out") + 1] == str(tmp_path / jobs[0][1])
+    assert jobs[1][2][jobs[1][2].index("--predicted-futures") + 1] == str(tmp_path / "wm_rgb")
+    runs = b.evaluate_policies(_args(id_on_predictions=True), tmp_path)
+    assert runs[-2:] == [str(tmp_path / "run_pointnet_id_wm_futures"), str(tmp_path / "run_image_id_wm_futures")]
+    assert b.predicted_future_jobs(_args(id_on_predictions=True, no_world_model=True), tmp_path) == []
+    # not among the first jobs: they need the world models trained first
+    assert not any("--predicted-futures" in c for _, c in b.train_jobs(_args(id_on_predictions=True), tmp_path))
 
 
 def _doc(task: str, rows: dict) -> dict:
