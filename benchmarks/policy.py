@@ -58,6 +58,7 @@ from dataengine.build import build
 from dataengine.recipe import parse_recipe
 from dataengine.shards import atomic_write_bytes
 from dataengine.sources.pybullet.tasks import TASKS
+from world_model.policy.attribution import failure_attribution, format_failure_attribution
 from world_model.policy.evaluate import REPLAY as REPLAY_ROW
 from world_model.policy.table4 import PAPER_TABLE4, PAPER_TASKS, format_table
 
@@ -191,10 +192,15 @@ def run(args, work: Path) -> int:
     targets = check_targets(doc["policies"], columns)
     for line in targets["lines"]:
         print(line)
+    failures = failure_attribution(doc["policies"], doc.get("world_models", {}), columns, doc.get("attribution"))
+    if failures:
+        print("\nWho failed (a planned row's failures beside its own policy on the oracle's keyframes, same seeds):")
+        print(format_failure_attribution(failures))
     if args.json is not None:
         out = {"policies": doc["policies"], "targets": targets, "paper": PAPER_TABLE4, "paper_rows": PAPER_ROW,
                "future_keyframes": doc["future_keyframes"], "eval_seeds": doc["eval_seeds"], "seconds": times,
                **{k: doc[k] for k in ("planned_keyframes", "replan", "world_models", "attribution") if k in doc},
+               **({"failure_attribution": failures} if failures else {}),
                "config": {k: v for k, v in vars(args).items() if k not in ("json", "work")}}
         args.json.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_bytes(args.json, json.dumps(out, indent=1, default=str).encode())

@@ -73,3 +73,65 @@ def _gripper_mm(pred_points: np.ndarray, oracle_points: np.ndarray, hand: np.nda
         return None
     dist, _ = cKDTree(pred_points).query(near, k=1)
     return float(1000 * np.median(dist))
+
+
+def failure_attribution(policies: dict, world_models: dict, tasks: list[str], attribution: dict | None = None) -> dict:
+    """Who failed, per planned row: each failed episode of a planned row (world-model keyframes) is
+    set beside the same scene's episode of its own policy on the oracle's keyframes (the row
+    `POLICY (oracle keyframes)`, `world_models[row]["policy"]`). Where the oracle row succeeded the
+    world model's keyframes explain the failure (`world_model`: the same policy in the same scene
+    succeeded on the expert's); where it failed too the inverse dynamics does (`inverse_dynamics`).
+    `rescued`: planned successes where the oracle row failed. With `attribution` (the evaluation's
+    per-episode plan errors), the median plan Chamfer and gripper error of successes and of the
+    failures the world model explains. Rows whose oracle row was not evaluated are left out."""
+    out = {}
+    for row, described in world_models.items():
+        ceiling = f"{described.get('policy', '')} (oracle keyframes)"
+        if row not in policies or ceiling not in policies:
+            continue
+        per_task = {t: _task_failures(policies[row]["tasks"][t]["per_episode"],
+                                      policies[ceiling]["tasks"][t]["per_episode"],
+                                      (attribution or {}).get(row, {}).get(t)) for t in tasks}
+        totals = {k: sum(v[k] for v in per_task.values())
+                  for k in ("episodes", "failures", "world_model", "inverse_dynamics", "rescued")}
+        errors = {k: _median([x for v in per_task.values() for x in v.pop(f"_{k}")])
+                  for k in ("chamfer_success", "chamfer_wm_failure", "gripper_success", "gripper_wm_failure")}
+        out[row] = {"oracle_row": ceiling, "tasks": per_task, **totals, "median_plan_errors_mm": errors}
+    return out
+
+
+def _task_failures(planned: list[bool], oracle: list[bool], entries: list[dict] | None) -> dict:
+    if len(planned) != len(oracle):
+        raise ValueError(f"{len(planned)} planned episodes against {len(oracle)} oracle ones: not the same seeds")
+    wm = [i for i, (p, o) in enumerate(zip(planned, oracle)) if not p and o]
+    out = {"episodes": len(planned), "failures": sum(not p for p in planned), "world_model": len(wm),
+           "inverse_dynamics": sum(not p and not o for p, o in zip(planned, oracle)),
+           "rescued": sum(p and not o for p, o in zip(planned, oracle))}
+    won = [i for i, p in enumerate(planned) if p]
+    for metric, key in (("chamfer_mm", "chamfer"), ("gripper_mm", "gripper")):
+        values = [None if entries is None else entries[i].get(metric) for i in range(len(planned))]
+        out[f"_{key}_success"] = [values[i] for i in won if values[i] is not None]
+        out[f"_{key}_wm_failure"] = [values[i] for i in wm if values[i] is not None]
+    return out
+
+
+def _median(values: list[float]) -> float | None:
+    return float(np.median(values)) if values else None
+
+
+def format_failure_attribution(table: dict) -> str:
+    """Markdown: per planned row, its failures split into the world model's and the inverse dynamics'."""
+    lines = ["| row | episodes | failures | world model's (oracle row succeeded) | inverse dynamics' (oracle row "
+             "failed too) | rescued | plan Chamfer mm: successes / WM failures | gripper mm: successes / WM failures |",
+             "|---|---|---|---|---|---|---|---|"]
+    for row, t in table.items():
+        e = t["median_plan_errors_mm"]
+        cell = lambda a, b: f"{_fmt(e[a])} / {_fmt(e[b])}"      # noqa: E731
+        lines.append(f"| {row} | {t['episodes']} | {t['failures']} | {t['world_model']} | {t['inverse_dynamics']} | "
+                     f"{t['rescued']} | {cell('chamfer_success', 'chamfer_wm_failure')} | "
+                     f"{cell('gripper_success', 'gripper_wm_failure')} |")
+    return "\n".join(lines)
+
+
+def _fmt(x: float | None) -> str:
+    return "-" if x is None else f"{x:.1f}"

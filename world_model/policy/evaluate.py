@@ -112,7 +112,8 @@ def evaluate(policies: list, cfg: EvalConfig, planners: list | None = None) -> R
     _check_rows(policies, cfg.tasks, [r.name for r in rows])
     used = set().union(*[set(p.config.get("train_seeds", [])) for p in policies])
     res = Results(rows={r.name: {"tasks": {}} for r in rows})
-    res.world_models = {r.name: r.planner.describe() for r in rows if r.planner is not None}
+    # each planned row's world model and the policy acting on it (attribution.failure_attribution)
+    res.world_models = {r.name: {**r.planner.describe(), "policy": r.policy.name} for r in rows if r.planner is not None}
     total, done, start = len(cfg.tasks) * cfg.episodes, 0, time.perf_counter()
     for task in cfg.tasks:
         env = gym.make(f"dataengine/{task}-v0", cameras=tuple(view["cameras"]), height=view["height"],

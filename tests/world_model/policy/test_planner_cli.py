@@ -41,6 +41,7 @@ def test_world_model_rows_end_to_end(runs, tmp_path, capsys):
             "unipi"} <= set(rows)
     assert doc["world_models"]["4dwm"]["modalities"] == ["rgb", "depth", "normal"]
     assert doc["world_models"]["unipi"]["modalities"] == ["rgb"] and doc["replan"] is False
+    assert doc["world_models"]["4dwm"]["policy"] == "pointnet_id" and doc["world_models"]["unipi"]["policy"] == "image_id"
     for name in ("4dwm", "unipi"):
         entry = rows[name]["tasks"]["pick_and_place"]
         assert entry["episodes"] == 1 and entry["seconds_per_episode"] > 0
