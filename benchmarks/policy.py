@@ -28,6 +28,9 @@ paper's Table 4 and writes `{"policies": {name: {"tasks": {task: {"success_rate"
 ..}}}}, "targets": ..., "paper": ..., "config": ...}`, `targets` saying per task whether each 4D ID
 row reached 90 % of the replay.
 
+`--work WORK --resume` goes on where a stopped run stopped: the build resumes, and each training
+job and each task's evaluation whose identical command finished there (WORK/*.done) is reused.
+
 Sizing on a 2-core machine (docs/results/policy.md): building ~1 s per demo with 2 workers;
 training the tiny preset ~10 steps/s (pointnet_id) to 30-60 steps/s (the others), `--jobs 2`
 processes at once (one core each); evaluating ~10 episodes per minute per process (the expert, the replay
@@ -145,6 +148,9 @@ def main(argv=None) -> int:
                          "rows '4dwm (pointnet_id/wm-futures)', 'unipi (image_id/wm-futures)')")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--work", type=Path, default=None, help="keep demos and runs here (default: a temp folder)")
+    ap.add_argument("--resume", action="store_true",
+                    help="with --work: skip each training and each task's evaluation whose identical command already "
+                         "finished there (WORK/*.done), so a stopped run goes on where it stopped")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
     from world_model.outputs_guard import exit_on_bad_json_output
@@ -152,6 +158,8 @@ def main(argv=None) -> int:
     exit_on_bad_json_output(args.json)   # before the work: never replaces a dataset's or run's file
     if not 2 <= args.wm_frames <= 13 or args.wm_train_steps < 1 or args.wm_sample_steps < 1:
         ap.error("--wm-frames must be 2 to 13 and --wm-train-steps, --wm-sample-steps at least 1")
+    if args.resume and args.work is None:
+        ap.error("--resume goes with --work WORK (the folder a previous run kept)")
     if args.jobs < 1 or args.executions < 1:
         ap.error(f"--jobs and --executions must be >= 1, got {args.jobs} and {args.executions}")
     if args.ensemble and ("pointnet_id" not in args.models or args.ensemble < 2):
@@ -291,8 +299,13 @@ def train_all(args, data: Path, work: Path, times: dict) -> int:
     deterministic per seed either way); each one's output in WORK/train_LABEL.log."""
     def train(job) -> int:
         label, command = job
+        if args.resume and finished_before(work / f"train_{label}", command):
+            print(f"reused {label} (the same command finished in this --work folder)", flush=True)
+            return 0
         t0 = time.perf_counter()
         rc = run_logged(command, work / f"train_{label}.log")
+        if rc == 0:
+            mark_finished(work / f"train_{label}", command)
         times[f"train_{label}_s"] = time.perf_counter() - t0
         print(f"trained {label} in {times[f'train_{label}_s'] / 60:.1f} min (rc {rc}; log "
               f"{work / f'train_{label}.log'})", flush=True)
@@ -307,6 +320,20 @@ def train_all(args, data: Path, work: Path, times: dict) -> int:
         with ThreadPoolExecutor(max_workers=args.jobs) as pool:
             codes += list(pool.map(train, later))
     return next((rc for rc in codes if rc), 0)
+
+
+def mark_finished(stem: Path, command: list[str]) -> None:
+    """STEM.done: the command that finished (what --resume compares against; the interpreter left out)."""
+    atomic_write_bytes(stem.with_suffix(".done"), json.dumps(command[1:]).encode())
+
+
+def finished_before(stem: Path, command: list[str]) -> bool:
+    """The same command (apart from the interpreter) finished here before and wrote STEM.done."""
+    done = stem.with_suffix(".done")
+    try:
+        return json.loads(done.read_text()) == command[1:]
+    except (OSError, ValueError):
+        return False
 
 
 def predicted_future_jobs(args, work: Path) -> list[tuple[str, str, list[str]]]:
@@ -331,10 +358,16 @@ def evaluate_all(args, runs: list[str], work: Path, tasks: list[str]) -> dict | 
 
     def one(task: str) -> int:
         out = work / f"evaluate_{task}.json"
-        rc = run_logged([sys.executable, "-m", "world_model.cli", "policy", "evaluate", *runs,
-                         *world_model_arguments(args, work), "--tasks", task,
-                         "--episodes", str(args.episodes), "--seed", str(args.seed), "--json", str(out),
-                         "--videos", str(work / "videos")], work / f"evaluate_{task}.log")
+        command = [sys.executable, "-m", "world_model.cli", "policy", "evaluate", *runs,
+                   *world_model_arguments(args, work), "--tasks", task,
+                   "--episodes", str(args.episodes), "--seed", str(args.seed), "--json", str(out),
+                   "--videos", str(work / "videos")]
+        if args.resume and out.is_file() and finished_before(work / f"evaluate_{task}", command):
+            rc = 0
+        else:
+            rc = run_logged(command, work / f"evaluate_{task}.log")
+            if rc == 0:
+                mark_finished(work / f"evaluate_{task}", command)
         done.append(task)
         wall = time.perf_counter() - start
         wins = ("  ".join(f"{row.split(' ')[0]} {e['tasks'][task]['successes']}/{e['tasks'][task]['episodes']}"

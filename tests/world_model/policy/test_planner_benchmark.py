@@ -83,3 +83,16 @@ def test_attribution_is_merged_and_the_world_model_targets_judged(tmp_path):
     assert not low["ordering_holds"] and not low["half_of_oracle"]                  # 0.2 < 0.3; 0.2 < 0.45
     oracle_only = {r: merged["policies"][r] for r in (b.REPLAY_ROW, b.ID_ROW)}
     assert "world_model" not in b.check_targets(oracle_only, ["open_jar"])
+
+
+def test_resume_reuses_only_the_same_finished_command(tmp_path):
+    b = _bench()
+    command = ["/some/python", "-m", "world_model.cli", "policy", "train", "demos", "--max-steps", "10"]
+    stem = tmp_path / "train_pointnet_id"
+    assert not b.finished_before(stem, command)                  # never run
+    b.mark_finished(stem, command)
+    assert b.finished_before(stem, command)
+    assert b.finished_before(stem, ["/another/python", *command[1:]])      # the interpreter does not count
+    assert not b.finished_before(stem, command[:-1] + ["20"])              # another step count: run again
+    (tmp_path / "train_pointnet_id.done").write_text("{not json")
+    assert not b.finished_before(stem, command)
