@@ -181,13 +181,13 @@ def run(args, work: Path) -> int:
     build(parse_recipe(recipe, "policy benchmark"),
           data, overwrite=args.work is None, progress=True)
     times["build_s"] = time.perf_counter() - t0
-    runs = evaluate_policies(args, work)
+    groups = evaluation_groups(args, work)
     rc = train_all(args, data, work, times)
     if rc:
         return rc
     t0 = time.perf_counter()
     columns = sorted(args.tasks, key=lambda t: list(PAPER_TASKS).index(t) if t in PAPER_TASKS else len(PAPER_TASKS))
-    doc = evaluate_all(args, runs, work, columns)
+    doc = evaluate_all(args, groups, work, columns)
     if doc is None:
         return 1
     times["evaluate_s"] = time.perf_counter() - t0
@@ -278,10 +278,19 @@ def train_command(args, work: Path, model: str, out: str, tasks: list[str] | Non
 def evaluate_policies(args, work: Path) -> list[str]:
     """`policy evaluate`'s policy arguments: every model's run, then the ensemble of pointnet_id's seeds."""
     runs = [str(work / f"run_{model}") for model in args.models]
-    runs += [str(work / out) for _, out, _ in predicted_future_jobs(args, work)]
     members = [str(work / ("run_pointnet_id" if s == args.seed else f"run_pointnet_id_seed{s}"))
                for s in ensemble_seeds(args)]
     return runs + (["--ensemble", *members] if members else [])
+
+
+def evaluation_groups(args, work: Path) -> list[tuple[str, list[str]]]:
+    """(file suffix, policy arguments) of each `policy evaluate` process per task: the models, then
+    (--id-on-predictions) the models trained on the world models' plans in a process of their own,
+    so adding them to a finished --work folder reuses its evaluations (the episodes are the same
+    either way: they depend on the task and episode only)."""
+    groups = [("", evaluate_policies(args, work))]
+    later = [str(work / out) for _, out, _ in predicted_future_jobs(args, work)]
+    return groups + ([("_wm_futures", later)] if later else [])
 
 
 def child_env() -> dict:
@@ -350,47 +359,54 @@ def predicted_future_jobs(args, work: Path) -> list[tuple[str, str, list[str]]]:
     return jobs
 
 
-def evaluate_all(args, runs: list[str], work: Path, tasks: list[str]) -> dict | None:
-    """`policy evaluate` of every run, one process per task, `--jobs` at a time (a task's episodes
-    are the same whichever process runs them: seeds and rollouts depend on the task and episode
-    only); their JSONs merged into WORK/evaluate.json. None when one failed (its log says why)."""
+def evaluate_all(args, groups: list[tuple[str, list[str]]], work: Path, tasks: list[str]) -> dict | None:
+    """`policy evaluate` of every group of runs, one process per task and group, `--jobs` at a time
+    (a task's episodes are the same whichever process runs them: seeds and rollouts depend on the
+    task and episode only); their JSONs merged into WORK/evaluate.json. None when one failed (its
+    log says why)."""
     start, done = time.perf_counter(), []
+    units = [(task, suffix, runs) for task in tasks for suffix, runs in groups]
 
-    def one(task: str) -> int:
-        out = work / f"evaluate_{task}.json"
+    def one(unit) -> int:
+        task, suffix, runs = unit
+        stem = f"evaluate_{task}{suffix}"
+        out = work / f"{stem}.json"
         command = [sys.executable, "-m", "world_model.cli", "policy", "evaluate", *runs,
                    *world_model_arguments(args, work), "--tasks", task,
                    "--episodes", str(args.episodes), "--seed", str(args.seed), "--json", str(out),
                    "--videos", str(work / "videos")]
-        if args.resume and out.is_file() and finished_before(work / f"evaluate_{task}", command):
+        if args.resume and out.is_file() and finished_before(work / stem, command):
             rc = 0
         else:
-            rc = run_logged(command, work / f"evaluate_{task}.log")
+            rc = run_logged(command, work / f"{stem}.log")
             if rc == 0:
-                mark_finished(work / f"evaluate_{task}", command)
-        done.append(task)
+                mark_finished(work / stem, command)
+        done.append(stem)
         wall = time.perf_counter() - start
         wins = ("  ".join(f"{row.split(' ')[0]} {e['tasks'][task]['successes']}/{e['tasks'][task]['episodes']}"
                           for row, e in json.loads(out.read_text())["policies"].items()) if rc == 0 else "")
-        print(f"[{len(done)}/{len(tasks)} tasks] {task} (rc {rc}) {wins}  ETA "
-              f"{wall / len(done) * (len(tasks) - len(done)) / 60:.0f} min", flush=True)
+        print(f"[{len(done)}/{len(units)}] {stem} (rc {rc}) {wins}  ETA "
+              f"{wall / len(done) * (len(units) - len(done)) / 60:.0f} min", flush=True)
         return rc
 
-    print(f"evaluating {len(tasks)} tasks x {args.episodes} episodes, {args.jobs} tasks at a time; logs in "
-          f"{work}/evaluate_*.log", flush=True)
+    print(f"evaluating {len(tasks)} tasks x {args.episodes} episodes in {len(units)} processes, {args.jobs} at a "
+          f"time; logs in {work}/evaluate_*.log", flush=True)
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        if any(list(pool.map(one, tasks))):
+        if any(list(pool.map(one, units))):
             return None
-    return merge_evaluations([json.loads((work / f"evaluate_{t}.json").read_text()) for t in tasks], work)
+    return merge_evaluations([json.loads((work / f"evaluate_{t}{suffix}.json").read_text())
+                              for t, suffix, _ in units], work)
 
 
 def merge_evaluations(docs: list[dict], work: Path) -> dict:
     merged = {"policies": {}, "future_keyframes": docs[0]["future_keyframes"], "eval_seeds": {},
               "episodes": docs[0]["episodes"]}
-    for key in ("planned_keyframes", "replan", "world_models"):     # the same in every task's document
+    for key in ("planned_keyframes", "replan"):     # the same in every task's document
         if key in docs[0]:
             merged[key] = docs[0][key]
     for d in docs:
+        if "world_models" in d:     # each evaluation group's planned rows
+            merged.setdefault("world_models", {}).update(d["world_models"])
         for row, entry in d["policies"].items():
             merged["policies"].setdefault(row, {"tasks": {}})["tasks"].update(entry["tasks"])
         merged["eval_seeds"].update(d["eval_seeds"])

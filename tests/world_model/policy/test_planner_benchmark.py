@@ -53,8 +53,12 @@ def test_id_on_predictions_trains_after_the_world_models_on_their_plans(tmp_path
     assert pn[pn.index("--predicted-futures") + 1] == str(tmp_path / "wm_rgbdn") and pn[pn.index("--wm-steps") + 1] == "3"
     assert pn[pn.index("--model") + 1] == "pointnet_id" and pn[pn.index("--out") + 1] == str(tmp_path / jobs[0][1])
     assert jobs[1][2][jobs[1][2].index("--predicted-futures") + 1] == str(tmp_path / "wm_rgb")
-    runs = b.evaluate_policies(_args(id_on_predictions=True), tmp_path)
-    assert runs[-2:] == [str(tmp_path / "run_pointnet_id_wm_futures"), str(tmp_path / "run_image_id_wm_futures")]
+    # evaluated in a process of their own: the models' evaluation command stays what it was without them
+    groups = b.evaluation_groups(_args(id_on_predictions=True), tmp_path)
+    assert groups == [("", b.evaluate_policies(_args(), tmp_path)),
+                      ("_wm_futures", [str(tmp_path / "run_pointnet_id_wm_futures"),
+                                       str(tmp_path / "run_image_id_wm_futures")])]
+    assert b.evaluation_groups(_args(), tmp_path) == groups[:1]
     assert b.predicted_future_jobs(_args(id_on_predictions=True, no_world_model=True), tmp_path) == []
     # not among the first jobs: they need the world models trained first
     assert not any("--predicted-futures" in c for _, c in b.train_jobs(_args(id_on_predictions=True), tmp_path))
@@ -74,6 +78,12 @@ def test_attribution_is_merged_and_the_world_model_targets_judged(tmp_path):
     merged = b.merge_evaluations([_doc("open_jar", rows), _doc("lid_off", {**rows, b.WM_ROW: 4})], tmp_path)
     assert set(merged["attribution"]["4dwm"]) == {"open_jar", "lid_off"}
     assert merged["world_models"] == {"4dwm": {"run": "wm_rgbdn"}} and merged["replan"] is False
+    later = _doc("open_jar", {"4dwm (pointnet_id/wm-futures)": 7})      # another evaluation group's document
+    later["world_models"] = {"4dwm (pointnet_id/wm-futures)": {"run": "wm_rgbdn", "policy": "pointnet_id/wm-futures"}}
+    both = b.merge_evaluations([_doc("open_jar", rows), later], tmp_path)
+    assert set(both["world_models"]) == {"4dwm", "4dwm (pointnet_id/wm-futures)"}
+    assert both["policies"]["4dwm (pointnet_id/wm-futures)"]["tasks"]["open_jar"]["successes"] == 7
+    assert both["policies"][b.WM_ROW]["tasks"]["open_jar"]["successes"] == 6
     t = b.check_targets(merged["policies"], ["open_jar", "lid_off"])
     wm = t["world_model"]
     assert wm["means"] == {"4dwm": 0.5, "unipi": 0.3} and wm["ordering_holds"]      # 0.5 > 0.3 > 0.1
