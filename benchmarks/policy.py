@@ -29,7 +29,9 @@ paper's Table 4 and writes `{"policies": {name: {"tasks": {task: {"success_rate"
 row reached 90 % of the replay.
 
 `--work WORK --resume` goes on where a stopped run stopped: the build resumes, and each training
-job and each task's evaluation whose identical command finished there (WORK/*.done) is reused.
+job and each task's evaluation whose identical command finished there (WORK/*.done), on runs
+trained by identical commands, is reused: a world model trained longer (`--wm-train-steps`: it
+continues from its checkpoint) trains the models that read its plans and evaluates again.
 
 Sizing on a 2-core machine (docs/results/policy.md): building ~1 s per demo with 2 workers;
 training the tiny preset ~10 steps/s (pointnet_id) to 30-60 steps/s (the others), `--jobs 2`
@@ -150,7 +152,8 @@ def main(argv=None) -> int:
     ap.add_argument("--work", type=Path, default=None, help="keep demos and runs here (default: a temp folder)")
     ap.add_argument("--resume", action="store_true",
                     help="with --work: skip each training and each task's evaluation whose identical command already "
-                         "finished there (WORK/*.done), so a stopped run goes on where it stopped")
+                         "finished there (WORK/*.done) on runs trained by identical commands, so a stopped run goes on where "
+                         "it stopped")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
     from world_model.outputs_guard import exit_on_bad_json_output
@@ -283,14 +286,17 @@ def evaluate_policies(args, work: Path) -> list[str]:
     return runs + (["--ensemble", *members] if members else [])
 
 
-def evaluation_groups(args, work: Path) -> list[tuple[str, list[str]]]:
-    """(file suffix, policy arguments) of each `policy evaluate` process per task: the models, then
-    (--id-on-predictions) the models trained on the world models' plans in a process of their own,
-    so adding them to a finished --work folder reuses its evaluations (the episodes are the same
-    either way: they depend on the task and episode only)."""
-    groups = [("", evaluate_policies(args, work))]
-    later = [str(work / out) for _, out, _ in predicted_future_jobs(args, work)]
-    return groups + ([("_wm_futures", later)] if later else [])
+def evaluation_groups(args, work: Path) -> list[tuple[str, list[str], list[list[str]]]]:
+    """(file suffix, policy arguments, the training commands it reads) of each `policy evaluate`
+    process per task: the models, then (--id-on-predictions) the models trained on the world models'
+    plans in a process of their own, so adding them to a finished --work folder reuses its
+    evaluations (the episodes are the same either way: they depend on the task and episode only).
+    The training commands make --resume evaluate again after any of its runs was trained anew."""
+    trained = [command for _, command in train_jobs(args, work)]
+    groups = [("", evaluate_policies(args, work), trained)]
+    later = predicted_future_jobs(args, work)
+    return groups + ([("_wm_futures", [str(work / out) for _, out, _ in later],
+                       trained + [command for _, _, command in later])] if later else [])
 
 
 def child_env() -> dict:
@@ -307,40 +313,49 @@ def train_all(args, data: Path, work: Path, times: dict) -> int:
     """`policy train` per job, `--jobs` at a time (each a process with one thread: the training is
     deterministic per seed either way); each one's output in WORK/train_LABEL.log."""
     def train(job) -> int:
-        label, command = job
-        if args.resume and finished_before(work / f"train_{label}", command):
+        label, command, inputs = job
+        if args.resume and finished_before(work / f"train_{label}", command, inputs):
             print(f"reused {label} (the same command finished in this --work folder)", flush=True)
             return 0
         t0 = time.perf_counter()
         rc = run_logged(command, work / f"train_{label}.log")
         if rc == 0:
-            mark_finished(work / f"train_{label}", command)
+            mark_finished(work / f"train_{label}", command, inputs)
         times[f"train_{label}_s"] = time.perf_counter() - t0
         print(f"trained {label} in {times[f'train_{label}_s'] / 60:.1f} min (rc {rc}; log "
               f"{work / f'train_{label}.log'})", flush=True)
         return rc
 
-    jobs = train_jobs(args, work)
+    jobs = [(label, command, []) for label, command in train_jobs(args, work)]
     print(f"training {', '.join(j[0] for j in jobs)}, {args.jobs} at a time; logs in {work}/train_*.log", flush=True)
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
         codes = list(pool.map(train, jobs))
-    later = [(label, command) for label, _, command in predicted_future_jobs(args, work)]
+    # they plan with the world models just trained: a world model trained anew trains them again
+    planners = [world_model_command(args, work, name) for name in world_models(args)]
+    later = [(label, command, planners) for label, _, command in predicted_future_jobs(args, work)]
     if later and not any(codes):        # they plan with the world models just trained
         with ThreadPoolExecutor(max_workers=args.jobs) as pool:
             codes += list(pool.map(train, later))
     return next((rc for rc in codes if rc), 0)
 
 
-def mark_finished(stem: Path, command: list[str]) -> None:
-    """STEM.done: the command that finished (what --resume compares against; the interpreter left out)."""
-    atomic_write_bytes(stem.with_suffix(".done"), json.dumps(command[1:]).encode())
+def resume_key(command: list[str], inputs: list[list[str]]) -> dict:
+    """What --resume compares: the command and the training commands of the runs it reads (the
+    interpreter left out of each), so a run trained again with other settings is not taken as the
+    one an earlier evaluation used."""
+    return {"command": command[1:], "inputs": [c[1:] for c in inputs]}
 
 
-def finished_before(stem: Path, command: list[str]) -> bool:
-    """The same command (apart from the interpreter) finished here before and wrote STEM.done."""
+def mark_finished(stem: Path, command: list[str], inputs: list[list[str]] = ()) -> None:
+    """STEM.done: the key of the command that finished."""
+    atomic_write_bytes(stem.with_suffix(".done"), json.dumps(resume_key(command, list(inputs))).encode())
+
+
+def finished_before(stem: Path, command: list[str], inputs: list[list[str]] = ()) -> bool:
+    """The same command on runs trained by the same commands finished here before (STEM.done)."""
     done = stem.with_suffix(".done")
     try:
-        return json.loads(done.read_text()) == command[1:]
+        return json.loads(done.read_text()) == resume_key(command, list(inputs))
     except (OSError, ValueError):
         return False
 
@@ -359,28 +374,29 @@ def predicted_future_jobs(args, work: Path) -> list[tuple[str, str, list[str]]]:
     return jobs
 
 
-def evaluate_all(args, groups: list[tuple[str, list[str]]], work: Path, tasks: list[str]) -> dict | None:
+def evaluate_all(args, groups: list[tuple[str, list[str], list[list[str]]]], work: Path,
+                 tasks: list[str]) -> dict | None:
     """`policy evaluate` of every group of runs, one process per task and group, `--jobs` at a time
     (a task's episodes are the same whichever process runs them: seeds and rollouts depend on the
     task and episode only); their JSONs merged into WORK/evaluate.json. None when one failed (its
     log says why)."""
     start, done = time.perf_counter(), []
-    units = [(task, suffix, runs) for task in tasks for suffix, runs in groups]
+    units = [(task, suffix, runs, inputs) for task in tasks for suffix, runs, inputs in groups]
 
     def one(unit) -> int:
-        task, suffix, runs = unit
+        task, suffix, runs, inputs = unit
         stem = f"evaluate_{task}{suffix}"
         out = work / f"{stem}.json"
         command = [sys.executable, "-m", "world_model.cli", "policy", "evaluate", *runs,
                    *world_model_arguments(args, work), "--tasks", task,
                    "--episodes", str(args.episodes), "--seed", str(args.seed), "--json", str(out),
                    "--videos", str(work / "videos")]
-        if args.resume and out.is_file() and finished_before(work / stem, command):
+        if args.resume and out.is_file() and finished_before(work / stem, command, inputs):
             rc = 0
         else:
             rc = run_logged(command, work / f"{stem}.log")
             if rc == 0:
-                mark_finished(work / stem, command)
+                mark_finished(work / stem, command, inputs)
         done.append(stem)
         wall = time.perf_counter() - start
         wins = ("  ".join(f"{row.split(' ')[0]} {e['tasks'][task]['successes']}/{e['tasks'][task]['episodes']}"
@@ -395,7 +411,7 @@ def evaluate_all(args, groups: list[tuple[str, list[str]]], work: Path, tasks: l
         if any(list(pool.map(one, units))):
             return None
     return merge_evaluations([json.loads((work / f"evaluate_{t}{suffix}.json").read_text())
-                              for t, suffix, _ in units], work)
+                              for t, suffix, _, _ in units], work)
 
 
 def merge_evaluations(docs: list[dict], work: Path) -> dict:

@@ -55,9 +55,11 @@ def test_id_on_predictions_trains_after_the_world_models_on_their_plans(tmp_path
     assert jobs[1][2][jobs[1][2].index("--predicted-futures") + 1] == str(tmp_path / "wm_rgb")
     # evaluated in a process of their own: the models' evaluation command stays what it was without them
     groups = b.evaluation_groups(_args(id_on_predictions=True), tmp_path)
-    assert groups == [("", b.evaluate_policies(_args(), tmp_path)),
+    trained = [c for _, c in b.train_jobs(_args(), tmp_path)]
+    assert groups == [("", b.evaluate_policies(_args(), tmp_path), trained),
                       ("_wm_futures", [str(tmp_path / "run_pointnet_id_wm_futures"),
-                                       str(tmp_path / "run_image_id_wm_futures")])]
+                                       str(tmp_path / "run_image_id_wm_futures")],
+                       trained + [c for _, _, c in jobs])]
     assert b.evaluation_groups(_args(), tmp_path) == groups[:1]
     assert b.predicted_future_jobs(_args(id_on_predictions=True, no_world_model=True), tmp_path) == []
     # not among the first jobs: they need the world models trained first
@@ -106,3 +108,13 @@ def test_resume_reuses_only_the_same_finished_command(tmp_path):
     assert not b.finished_before(stem, command[:-1] + ["20"])              # another step count: run again
     (tmp_path / "train_pointnet_id.done").write_text("{not json")
     assert not b.finished_before(stem, command)
+    # an evaluation is reused only on runs trained by the same commands: a world model trained
+    # longer (--wm-train-steps) evaluates its rows again although the evaluate command is the same
+    args = _args()
+    evaluate = ["/some/python", "-m", "world_model.cli", "policy", "evaluate", "run_pointnet_id"]
+    trained = b.evaluation_groups(args, tmp_path)[0][2]
+    b.mark_finished(tmp_path / "evaluate_a", evaluate, trained)
+    assert b.finished_before(tmp_path / "evaluate_a", evaluate, b.evaluation_groups(args, tmp_path)[0][2])
+    longer = b.evaluation_groups(_args(wm_train_steps=70), tmp_path)[0][2]
+    assert not b.finished_before(tmp_path / "evaluate_a", evaluate, longer)
+    assert not b.finished_before(tmp_path / "evaluate_a", evaluate)
