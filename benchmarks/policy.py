@@ -77,6 +77,9 @@ MODELS = {"pointnet_id": ["--model", "pointnet_id"],
 DEFAULT_MODELS = [m for m in MODELS if m != "pointnet_id_per_task"]
 ID_ROW, ID2D_ROW, BC_ROW = "pointnet_id (oracle keyframes)", "image_id (oracle keyframes)", "image_bc"
 WM_ROW, UNIPI_ROW = "4dwm", "unipi"
+# --id-on-predictions: the same with the inverse dynamics models trained on the world models' plans
+WMF_ROW, UNIPIF_ROW = "4dwm (pointnet_id/wm-futures)", "unipi (image_id/wm-futures)"
+IDF_ROW = "pointnet_id/wm-futures (oracle keyframes)"
 # keyframe world-model run folder -> (`world-model train` modalities, the policy model it drives)
 WORLD_MODELS = {"wm_rgbdn": (["rgb", "depth", "normal"], "pointnet_id"), "wm_rgb": (["rgb"], "image_id")}
 PER_TASK_ROW = "pointnet_id/per-task (oracle keyframes)"
@@ -464,16 +467,33 @@ def check_targets(rows: dict, tasks: list[str]) -> dict:
 
 def planned_targets(rows: dict, tasks: list[str], means: dict) -> dict | None:
     """Issue 35's targets where the world-model rows ran (without --replan: rows named exactly
-    4dwm/unipi): 4dwm > unipi > image_bc on the mean, and 4dwm at >= 50 % of its own oracle row's mean."""
+    4dwm/unipi): 4dwm > unipi > image_bc on the mean, and 4dwm at >= 50 % of its own oracle row's mean;
+    with --id-on-predictions the same for the rows whose inverse dynamics was trained on the world
+    models' plans, under "wm_futures"."""
     if WM_ROW not in rows:
         return None
-    wm = {r: sum(rows[r]["tasks"][t]["success_rate"] for t in tasks) / len(tasks) for r in (WM_ROW, UNIPI_ROW) if r in rows}
-    ordered = all(r in wm for r in (WM_ROW, UNIPI_ROW)) and BC_ROW in means and wm[WM_ROW] > wm[UNIPI_ROW] > means[BC_ROW]
-    half = means.get(ID_ROW, 0) > 0 and wm[WM_ROW] >= 0.5 * means[ID_ROW]     # of a ceiling above zero
+    out = pair_targets(rows, tasks, means, WM_ROW, UNIPI_ROW, ID_ROW)
+    if WMF_ROW in rows:
+        out["wm_futures"] = pair_targets(rows, tasks, means, WMF_ROW, UNIPIF_ROW, IDF_ROW)
+        out["lines"] += out["wm_futures"]["lines"]
+    return out
+
+
+def pair_targets(rows: dict, tasks: list[str], means: dict, wm_row: str, unipi_row: str, oracle_row: str) -> dict:
+    """The targets of one 4dwm row and its unipi row, 4dwm against `oracle_row` (its own policy on the
+    oracle's keyframes)."""
+    def mean(r):
+        return sum(rows[r]["tasks"][t]["success_rate"] for t in tasks) / len(tasks)
+
+    wm = {r: mean(r) for r in (wm_row, unipi_row) if r in rows}
+    ceiling = mean(oracle_row) if oracle_row in rows else 0.0
+    ordered = unipi_row in wm and BC_ROW in means and wm[wm_row] > wm[unipi_row] > means[BC_ROW]
+    half = ceiling > 0 and wm[wm_row] >= 0.5 * ceiling     # of a ceiling above zero
     lines = ["world-model rows: " + ", ".join(f"{k} {v:.2f}" for k, v in wm.items())
-             + f" -> 4dwm > unipi > image_bc {'holds' if ordered else 'does not hold'}; 4dwm >= 50 % of "
-             f"{ID_ROW} ({means.get(ID_ROW, float('nan')):.2f}): {'met' if half else 'not met'}"]
-    return {"means": wm, "ordering_holds": ordered, "half_of_oracle": half, "lines": lines}
+             + f" -> {wm_row} > {unipi_row} > image_bc {'holds' if ordered else 'does not hold'}; {wm_row} >= 50 % of "
+             f"{oracle_row} ({ceiling:.2f}): {'met' if half else 'not met'}"]
+    return {"means": wm, "oracle": {oracle_row: ceiling}, "ordering_holds": ordered, "half_of_oracle": half,
+            "lines": lines}
 
 
 if __name__ == "__main__":

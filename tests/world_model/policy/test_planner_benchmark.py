@@ -93,6 +93,14 @@ def test_attribution_is_merged_and_the_world_model_targets_judged(tmp_path):
     low = b.check_targets(b.merge_evaluations([_doc("open_jar", {**rows, b.WM_ROW: 2})], tmp_path)["policies"],
                           ["open_jar"])["world_model"]
     assert not low["ordering_holds"] and not low["half_of_oracle"]                  # 0.2 < 0.3; 0.2 < 0.45
+    # with --id-on-predictions the rows on the retrained inverse dynamics are judged against their own oracle row
+    trained = b.merge_evaluations([_doc("open_jar", {**rows, b.WMF_ROW: 4, b.UNIPIF_ROW: 2, b.IDF_ROW: 7})],
+                                  tmp_path)["policies"]
+    wmf = b.check_targets(trained, ["open_jar"])["world_model"]["wm_futures"]
+    assert wmf["means"] == {b.WMF_ROW: 0.4, b.UNIPIF_ROW: 0.2} and wmf["oracle"] == {b.IDF_ROW: 0.7}
+    assert wmf["ordering_holds"] and wmf["half_of_oracle"]                          # 0.4 > 0.2 > 0.1; 0.4 >= 0.35
+    assert not b.check_targets({**trained, b.IDF_ROW: trained[b.ID_ROW]}, ["open_jar"])["world_model"][
+        "wm_futures"]["half_of_oracle"]                                             # 0.4 < 0.45
     oracle_only = {r: merged["policies"][r] for r in (b.REPLAY_ROW, b.ID_ROW)}
     assert "world_model" not in b.check_targets(oracle_only, ["open_jar"])
 
